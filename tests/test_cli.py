@@ -504,3 +504,13 @@ def test_train_rejects_an_unknown_reward_scale_before_any_work(db):
 def test_reproduce_takes_one_mode(db):
     fail("reproduce", "--quick", "--paper", "--db", db, words=("--quick", "--paper"))
     assert not db.exists()
+
+
+@pytest.mark.parametrize("seeds, words", [("0", ("--sac-seeds", "validation seeds [0, 2]")),
+                                          ("1,1", ("--sac-seeds", "distinct")),
+                                          ("one", ("--sac-seeds", "'one'"))])
+def test_reproduce_refuses_sac_seeds_before_it_starts(db, seeds, words):
+    """A training seed of the judged trials, a repeated one or no integer: an error naming the
+    option, and nothing run."""
+    fail("reproduce", "--paper", "--sac-seeds", seeds, "--db", db, words=words)
+    assert not db.exists()

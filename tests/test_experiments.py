@@ -76,6 +76,16 @@ def test_report_from_synthetic_results(tmp_path):
     assert "Picked: **1,000**" in text and "terminated: Fz" in text
 
 
+@pytest.mark.parametrize("seeds, words", [((1,), "nothing beyond, one SAC training"),
+                                          ((1, 11, 21), "nothing beyond, except SAC's 3 "
+                                                        "training seeds (the paper trained once)")])
+def test_the_report_says_how_many_sac_trainings_paper_mode_ran(tmp_path, seeds, words):
+    res = _results(PAPER_ORDER, PAPER_ORDER, {100: 0.9, 1000: 0.8, 10_000: 0.5})
+    res["settings"] = {**Settings.paper_mode(sac_seeds=seeds).__dict__, "trials": 10}
+    text = " ".join(report.write_report(res, tmp_path).read_text().split())
+    assert "the paper's counts (one demonstration, 100 trials per condition) and " + words in text
+
+
 def test_report_gives_each_stage_s_cpu_seconds_and_the_time_on_n_cores(tmp_path):
     from contact_skills.experiments import _cpu_summary
     from contact_skills.runtime.executor import CpuUse
@@ -278,6 +288,23 @@ def test_paper_mode_is_the_paper_s_counts_and_nothing_beyond():
     assert paper.sac_variants == () and not paper.sac_peg and paper.sensitivity_trials == 0
     assert len(full.demo_seeds) > 1 and len(full.sac_seeds) >= 3 and full.sac_peg
     assert {v.method for v in full.sac_variants} == {v.method for v in SAC_VARIANTS}
+
+
+def test_sac_seeds_that_would_train_on_the_judged_trials_are_refused_up_front():
+    """A training seed equal to the test trials' seed or the validation trials' (seed + 2), a
+    repeated one or none: refused by the settings' check, which :func:`reproduce` runs before
+    any stage (so a long run does not fail hours in); the modes' own seeds pass."""
+    for ok in (Settings(), Settings.quick_mode(), Settings.paper_mode(sac_seeds=(1, 11, 21))):
+        ok.check_sac_seeds()
+    for bad in ((0,), (1, 2), (5, 5), ()):
+        with pytest.raises(ValueError, match="training seeds"):
+            Settings.paper_mode(sac_seeds=bad).check_sac_seeds()
+    with pytest.raises(ValueError, match=r"test and validation seeds \[7, 9\]"):
+        Settings(seed=7, sac_seeds=(9,)).check_sac_seeds()
+    assert Settings.of_mode(paper=True, sac_seeds=(3,)) == Settings.paper_mode(sac_seeds=(3,))
+    assert Settings.of_mode() == Settings() and Settings.of_mode(quick=True).quick
+    with pytest.raises(ValueError, match="one of quick and paper"):
+        Settings.of_mode(quick=True, paper=True)
 
 
 def test_a_background_training_counts_as_one_more_job_of_the_total():

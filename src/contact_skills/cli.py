@@ -996,15 +996,15 @@ def _parse_range_mm(text: str) -> tuple[float, float]:
     return lo, hi
 
 
-def _parse_seeds(text: str) -> list[int]:
-    """``"1,2,3"`` -> distinct integers."""
+def _parse_seeds(text: str, hint: str = "'--seeds'") -> list[int]:
+    """``"1,2,3"`` -> distinct integers (``hint``: the option, for the error)."""
     try:
         values = [int(v) for v in text.split(",")]
     except ValueError:
         values = []
     if not values or len(set(values)) != len(values):
         raise typer.BadParameter(f"expected distinct comma-separated integers, got {text!r}",
-                                 param_hint="'--seeds'")
+                                 param_hint=hint)
     return values
 
 
@@ -1181,6 +1181,9 @@ def reproduce(
     ] = False,
     out: Annotated[Path, typer.Option("--out", help="Directory of report.md and figures.")
                    ] = Path("reproduce"),
+    sac_seeds: Annotated[str | None, typer.Option(
+        "--sac-seeds", help="SAC's training seeds, one run each, e.g. '1,11,21' (default: 1 "
+        "in quick and paper mode, 1,11,21 in full mode); every SAC row pools them.")] = None,
     workers: Annotated[int, typer.Option("--workers", min=1, help="Worker processes.")] = 2,
     executor: Engine = "processes",
     ray_address: RayAddress = None,
@@ -1194,14 +1197,24 @@ def reproduce(
     stage, and each condition's trials done / total with an ETA."""
     from contact_skills.experiments import reproduce as run_all
 
+    from contact_skills.experiments import Settings
+
     if quick and paper:
         raise typer.BadParameter("choose one of --quick and --paper", param_hint="'--paper'")
+    overrides = {} if sac_seeds is None else {
+        "sac_seeds": tuple(_parse_seeds(sac_seeds, "'--sac-seeds'"))}
+    settings = Settings.of_mode(quick, paper, **overrides)
+    try:
+        settings.check_sac_seeds()
+    except ValueError as e:
+        raise typer.BadParameter(str(e), param_hint="'--sac-seeds'") from None
     engine = _executor(executor, workers, ray_address)
     t0 = time.perf_counter()
     with engine, _progress(as_json) as progress:
-        report = run_all(db, out, quick=quick, paper=paper, workers=workers, executor=engine,
+        report = run_all(db, out, settings=settings, workers=workers, executor=engine,
                          progress=_StageBars(progress, quiet=as_json))
-    result = {"report": str(report), "quick": quick, "paper": paper, "db": str(db),
+    result = {"report": str(report), "quick": quick, "paper": paper,
+              "sac_seeds": list(settings.sac_seeds), "db": str(db),
               "seconds": time.perf_counter() - t0}
     _emit(as_json, result, lambda c: c.print(f"report: {report}", markup=False, highlight=False))
 

@@ -220,6 +220,24 @@ class Settings:
                    sensitivity_trials=0)
         return replace(base, **overrides)
 
+    @classmethod
+    def of_mode(cls, quick: bool = False, paper: bool = False, **overrides: Any) -> Settings:
+        """:meth:`quick_mode`, :meth:`paper_mode` or full mode, with ``overrides``."""
+        if quick and paper:
+            raise ValueError("choose one of quick and paper mode")
+        make = cls.quick_mode if quick else cls.paper_mode if paper else cls
+        return make(**overrides)
+
+    def check_sac_seeds(self) -> None:
+        """Raise ``ValueError`` unless ``sac_seeds`` are given, distinct, and neither the test
+        trials' seed nor the validation trials' (a policy must not train on the trials it is
+        judged on)."""
+        reserved = {self.seed, validation_seed(self.seed)}
+        seeds = list(self.sac_seeds)
+        if not seeds or len(set(seeds)) != len(seeds) or reserved & set(seeds):
+            raise ValueError(f"SAC's training seeds {seeds} must be given, distinct, and differ "
+                             f"from the test and validation seeds {sorted(reserved)}")
+
     @property
     def checkpoint_every(self) -> int:
         """SAC steps between checkpoints: 5,000 (about 2 minutes of training), fewer for short
@@ -726,10 +744,7 @@ def stage_sac(store: Store, dmps: dict[str, Any], settings: Settings, run_root: 
     ``sac_variants`` (beyond the paper; evaluated in the offset sweep). With ``sac_peg`` the
     same on peg-in-hole under ``"peg"``, evaluated at ``peg_offsets`` (``"peg"["evaluations"]``,
     the variants' rows in ``"peg"["variant_rows"]``)."""
-    reserved = {settings.seed, validation_seed(settings.seed)}
-    if reserved & set(settings.sac_seeds) or not settings.sac_seeds:
-        raise ValueError(f"SAC's training seeds {list(settings.sac_seeds)} must be given and "
-                         f"differ from the test and validation seeds {sorted(reserved)}")
+    settings.check_sac_seeds()
     kw = {"workers": workers, "progress": progress}
     sac = _sac_task(store, dmps, settings, STRIP, run_root, **kw)
     sac["evaluations"] = _run_rows(store, [_sac_row(dmps, settings, sac, off)
@@ -1178,8 +1193,8 @@ def reproduce(db: str | Path, out_dir: str | Path, quick: bool = False, workers:
     quick
         :meth:`Settings.quick_mode` instead of the full mode (ignored if ``settings``).
     paper
-        :meth:`Settings.paper_mode`: the paper's counts only (ignored if ``settings`` or
-        ``quick``).
+        :meth:`Settings.paper_mode`: the paper's counts only (ignored if ``settings``; not
+        with ``quick``).
     workers
         Worker processes for trials (results do not depend on it).
     progress
@@ -1199,8 +1214,8 @@ def reproduce(db: str | Path, out_dir: str | Path, quick: bool = False, workers:
     from contact_skills.runtime import get_task
     from contact_skills.runtime.trials import compile_kernels
 
-    settings = settings or (Settings.quick_mode() if quick else Settings.paper_mode() if paper
-                            else Settings())
+    settings = settings or Settings.of_mode(quick, paper)
+    settings.check_sac_seeds()  # before hours of work, not when the SAC stage starts
     progress = progress or _quiet
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
