@@ -108,6 +108,19 @@ def _search(label, successes):
             "cells": [{"successes": k, "n": 4, "params": {}} for k in successes]}
 
 
+def test_the_difference_interval_is_newcombe_s():
+    """Newcombe (1998), method 10, his examples 56/70 - 48/80 and 9/10 - 3/10; symmetric
+    under swapping the two rates; and a difference as large as the test trials' gives one
+    that excludes 0 only when it should."""
+    assert report.difference_interval(56, 70, 48, 80) == pytest.approx((0.0524, 0.3339),
+                                                                       abs=5e-5)
+    assert report.difference_interval(9, 10, 3, 10) == pytest.approx((0.1705, 0.8090), abs=5e-5)
+    lo, hi = report.difference_interval(85, 100, 96, 100)
+    assert (lo, hi) == pytest.approx(tuple(-x for x in report.difference_interval(96, 100, 85,
+                                                                                 100))[::-1])
+    assert hi < 0 < report.difference_interval(96, 100, 90, 100)[1]
+
+
 def test_report_judges_sac_against_the_searched_baselines(tmp_path):
     """SAC is compared with the better of the best constant and the schedule at every offset,
     not with the paper's three; the peg, with no SAC, gets no claim."""
@@ -126,8 +139,11 @@ def test_report_judges_sac_against_the_searched_baselines(tmp_path):
     assert "### SAC against strong baselines" in text
     assert f"**{const}**, 4/4 validation trials (seed 2; 3 candidates" in text
     # SAC 10/10 vs best 9/10 at 0 mm (+10), 9/10 vs 9/10 at 1 mm (+0): not a win everywhere
-    assert "learned adaptation beats the best baseline at some offsets only** (1 of 2" in text
-    assert "0 mm: +10 pts vs " + sched in text and "1 mm: +0 pts vs " + const in text
+    assert ("learned adaptation beats the best baseline at some offsets only** (1 of 2 "
+            "offsets, clearly at 0;") in text
+    # Newcombe's interval of 10/10 - 9/10 and of 9/10 - 9/10
+    assert "0 mm: +10 pts (-19 to +40) vs " + sched in text
+    assert "1 mm: +0 pts (-32 to +32) vs " + const in text
     assert "**peg-in-hole: no learned adaptation was run on this task**" in text
 
 
@@ -154,8 +170,9 @@ def test_report_puts_peg_sac_beside_its_baselines_and_tabulates_the_ablation(tmp
     text = " ".join(report.write_report(res, tmp_path).read_text().split())
     # against the better searched baseline (not the paper's K600,13): 10 vs 9, 6 vs 4 of 10
     assert "**peg-in-hole: learned adaptation beats the best baseline at every offset** " \
-        "(2 of 2 offsets" in text
-    assert "0 mm: +10 pts vs " + const in text and "2 mm: +20 pts vs " + const in text
+        "(2 of 2 offsets, clearly at 0;" in text
+    assert "0 mm: +10 pts (-19 to +40) vs " + const in text
+    assert "2 mm: +20 pts (-21 to +53) vs " + const in text
     assert "### Ablation: what each training option buys" in text
     # strip: 8/10 vs SAC 10/10 at 0 mm, 10/10 vs 9/10 at 1 mm; peg: 9/10 vs 6/10 at 2 mm
     assert f"| {ranged} | -20 pts (80 % vs 100 %) | +10 pts (100 % vs 90 %) |" in text

@@ -38,6 +38,20 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return max(0.0, c - h), min(1.0, c + h)
 
 
+def difference_interval(k1: int, n1: int, k2: int, n2: int,
+                        z: float = 1.96) -> tuple[float, float]:
+    """95 % interval of the difference of two success rates, ``k1/n1 - k2/n2``: Newcombe's
+    hybrid score interval from the two :func:`wilson` intervals (Newcombe 1998, *Statistics in
+    Medicine* 17, method 10). Unpaired, so conservative for rates on the same trials."""
+    if n1 <= 0 or n2 <= 0:
+        return float("nan"), float("nan")
+    p1, p2 = k1 / n1, k2 / n2
+    (l1, u1), (l2, u2) = wilson(k1, n1, z), wilson(k2, n2, z)
+    d = p1 - p2
+    return (d - math.sqrt((p1 - l1) ** 2 + (u2 - p2) ** 2),
+            d + math.sqrt((u1 - p1) ** 2 + (p2 - l2) ** 2))
+
+
 def _pct(x: float) -> str:
     return "n/a" if x is None or math.isnan(x) else f"{100 * x:.0f} %"
 
@@ -235,7 +249,8 @@ def _search_line(kind: str, search: Mapping[str, Any]) -> str:
 
 def _verdict(task: str, cell: Mapping[tuple[str, float], Mapping[str, Any]],
              baselines: Sequence[str], offsets: Sequence[float]) -> str:
-    """One sentence: does SAC beat the best of ``baselines`` at each offset, and by how much."""
+    """One sentence: does SAC beat the best of ``baselines`` at each offset, and by how much
+    (the difference with its :func:`difference_interval`; "clearly" where that excludes 0)."""
     if not any(("SAC", o) in cell for o in offsets):
         return (f"**{task}: no learned adaptation was run on this task**, so nothing is claimed "
                 "for it; the baselines stand alone.")
@@ -248,7 +263,15 @@ def _verdict(task: str, cell: Mapping[tuple[str, float], Mapping[str, Any]],
         if best is not None:
             gaps.append((o, cell[("SAC", o)]["success_rate"] - best["success_rate"], best))
     wins = [g for g in gaps if g[1] > 0]
-    spread = ", ".join(f"{1e3 * o:g} mm: {100 * d:+.0f} pts vs {b['method']}" for o, d, b in gaps)
+
+    def interval(o: float, best: Mapping[str, Any]) -> tuple[float, float]:
+        sac = cell[("SAC", o)]
+        return difference_interval(sac["successes"], sac["n"], best["successes"], best["n"])
+
+    clear = [g for g in gaps if interval(g[0], g[2])[0] > 0]
+    spread = ", ".join(
+        f"{1e3 * o:g} mm: {100 * d:+.0f} pts ({100 * lo:+.0f} to {100 * hi:+.0f}) vs "
+        f"{b['method']}" for o, d, b in gaps for lo, hi in [interval(o, b)])
     verdict = ("beats the best baseline at every offset" if len(wins) == len(gaps) else
                "beats the best baseline at no offset" if not wins else
                "beats the best baseline at some offsets only")
@@ -258,8 +281,8 @@ def _verdict(task: str, cell: Mapping[tuple[str, float], Mapping[str, Any]],
               else "SAC was trained once (one training seed), so its spread across training "
                    "seeds is not measured.")
     return (f"**{task}: learned adaptation {verdict}** ({len(wins)} of "
-            f"{len(gaps)} offsets; SAC minus the best constant or schedule: {spread}). "
-            + caveat)
+            f"{len(gaps)} offsets, clearly at {len(clear)}; SAC minus the best constant or "
+            f"schedule, with its 95 % interval: {spread}). " + caveat)
 
 
 def _baselines(results: Mapping[str, Any]) -> str:
