@@ -1,20 +1,25 @@
 """Contact-DMP fit and rollout benchmark: banded solver against a dense least-squares baseline.
 
-Run from the repository root:  python bench/dmp_fit.py            (about 15 s; --quick skips the dense
-baseline, the slow part; --ridge adds the ridge table, which simulates the tasks' teacher demonstrations
-and needs MuJoCo). Prints each figure, its target, and the ratio against the dense baseline run in the
-same process; exits non-zero if a target is missed.
+Run from the repository root:  python bench/dmp_fit.py            (about 15 s; --quick skips the
+dense baseline, the slow part; --ridge adds the ridge table, which simulates the tasks' teacher
+demonstrations and needs MuJoCo). Prints each figure, its target, and the ratio against the dense
+baseline run in the same process; exits non-zero if a target is missed.
 
-Figures (synthetic 20 s, 1 kHz peg demonstration, all 12 channels: 3 position, 3 orientation, 6 wrench):
+Figures (synthetic 20 s, 1 kHz peg demonstration, all 12 channels:
+3 position, 3 orientation, 6 wrench):
   fit N=10,000                 ContactDMP.fit, best of 3               target <= 0.3 s
   fit peak memory N=10,000     tracemalloc peak during one fit         target <= 300 MB
-  solve N=2,000 banded/dense   eq. 16 on the same targets, best of 3 / one dense run   target >= 100x
-  rollout 20 s at 1 kHz        ContactDMP.rollout(dt=1e-3), best of 5  target <= 50 ms, for N = 100 .. 10,000
-  settled end, N=10 .. 10,000  rollout(settle=True) to goals 10 cm and 180 deg away   target <= 0.1 mm, 1e-3 rad
-  moving end N=100             fit of moving_end_demonstration: worst and end error    target worst <= 1 mm
-  ridge table (--ridge)        position RMSE and max |w| / max |F| against the ridge, on the moving-end,
-                               synthetic and both tasks' simulated demonstrations (no target: the trade-off
-                               behind DEFAULT_RIDGE)
+  solve N=2,000 banded/dense   eq. 16 on the same targets, best of 3 / one dense run
+                                                                       target >= 100x
+  rollout 20 s at 1 kHz        ContactDMP.rollout(dt=1e-3), best of 5  target <= 50 ms,
+                                                                       for N = 100 .. 10,000
+  settled end, N=10 .. 10,000  rollout(settle=True) to goals 10 cm and 180 deg away
+                                                                       target <= 0.1 mm, 1e-3 rad
+  moving end N=100             fit of moving_end_demonstration: worst and end error
+                                                                       target worst <= 1 mm
+  ridge table (--ridge)        position RMSE and max |w| / max |F| against the ridge, on the
+                               moving-end, synthetic and both tasks' simulated demonstrations (no
+                               target: the trade-off behind DEFAULT_RIDGE)
 """
 
 from __future__ import annotations
@@ -72,7 +77,8 @@ def main() -> int:
     tracemalloc.stop()
     report("fit peak memory N=10,000 (tracemalloc)", peak, "MB", "<= 300", peak <= 300)
     print(
-        f"{'  process max RSS so far':<38} {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3:>10.4g} MB"
+        f"{'  process max RSS so far':<38} "
+        f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3:>10.4g} MB"
     )
 
     for n in (100, 1_000, 10_000):

@@ -90,7 +90,8 @@ def test_one_cycle_1mm_jump(checker):
 def test_tiny_step_trips_jerk_only(checker):
     # 10 um: a = 10 m/s^2 (< 13) but j = 1e4 m/s^3 (> 6500): the most sensitive check
     checker.reset(P0, Q0)
-    assert checker.check(P0 + np.array([0.0, 1e-5, 0.0]), Q0) == L.CARTESIAN_ACCELERATION_DISCONTINUITY
+    assert checker.check(P0 + np.array([0.0, 1e-5, 0.0]), Q0) == (
+        L.CARTESIAN_ACCELERATION_DISCONTINUITY)
     assert checker.violations() == (L.CARTESIAN_ACCELERATION_DISCONTINUITY,)
 
 
@@ -194,9 +195,11 @@ def test_joint_nan_is_flagged(checker):
 def test_force_and_torque_spikes_are_cartesian_reflex(checker):
     checker.reset(P0, Q0, J0)
     assert checker.check(P0, Q0, J0, np.array([0.0, 0.0, -99.0, 0.0, 0.0, 0.0])) is None
-    assert checker.check(P0, Q0, J0, np.array([0.0, 0.0, -101.0, 0.0, 0.0, 0.0])) == L.CARTESIAN_REFLEX
+    assert checker.check(P0, Q0, J0, np.array([0.0, 0.0, -101.0, 0.0, 0.0, 0.0])) == (
+        L.CARTESIAN_REFLEX)
     checker.reset(P0, Q0, J0)
-    assert checker.check(P0, Q0, J0, np.array([0.0, 0.0, 0.0, 0.0, 31.0, 0.0])) == L.CARTESIAN_REFLEX
+    assert checker.check(P0, Q0, J0, np.array([0.0, 0.0, 0.0, 0.0, 31.0, 0.0])) == (
+        L.CARTESIAN_REFLEX)
     # configurable threshold
     low = L.FCILimitChecker(L.LimitSpec(reflex_wrench=(20.0, 20.0, 20.0, 25.0, 25.0, 25.0)))
     low.reset(P0, Q0)
@@ -289,7 +292,8 @@ def test_ripple_trips_the_joint_jerk_first():
     # a few micro-radians of ripple in the IK solution: the joint jerk limit is what trips
     rng = np.random.default_rng(3)
     pos, quat, joints = smooth_motion(duration=0.5)
-    joints = joints + 3e-6 * rng.standard_normal(joints.shape) * (np.arange(len(pos)) > 100)[:, None]
+    joints = (joints + 3e-6 * rng.standard_normal(joints.shape)
+              * (np.arange(len(pos)) > 100)[:, None])
     k, err = L.first_violation(DT, pos, quat, joints)
     assert err == L.JOINT_ACCELERATION_DISCONTINUITY
     assert k > 100

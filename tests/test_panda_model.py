@@ -70,7 +70,8 @@ def test_ready_pose_flange_position(model):
     d = mujoco.MjData(model)
     d.qpos[:7] = panda.PANDA_Q_REST
     mujoco.mj_kinematics(model, d)
-    np.testing.assert_allclose(d.site_xpos[model.site("flange").id], [0.30689, 0.0, 0.59028], atol=1e-4)
+    np.testing.assert_allclose(d.site_xpos[model.site("flange").id], [0.30689, 0.0, 0.59028],
+                               atol=1e-4)
 
 
 def test_limits_and_inertials_are_the_cited_values(model):
@@ -145,7 +146,8 @@ def test_fr3_scene_has_the_fr3_joint_ranges_and_the_shared_chain(model):
         np.testing.assert_array_equal(fr3.jnt_range[fr3.joint(f"joint{i + 1}").id],
                                       [FR3_Q_MIN[i], FR3_Q_MAX[i]])
         assert fr3.actuator(f"act{i + 1}").forcerange[1] == [87, 87, 87, 87, 12, 12, 12][i]
-        np.testing.assert_array_equal(fr3.body(f"link{i + 1}").mass, model.body(f"link{i + 1}").mass)
+        np.testing.assert_array_equal(fr3.body(f"link{i + 1}").mass,
+                                      model.body(f"link{i + 1}").mass)
     # Franka documents the same DH table for the FR3: the flange moves as the Panda's does
     d_fr3, d_panda = mujoco.MjData(fr3), mujoco.MjData(model)
     rng = np.random.default_rng(1)

@@ -40,7 +40,8 @@ class FakeDMP:
         rng = np.random.default_rng(seed)
         self.n_basis = n_basis
         self.params = {"n_basis": n_basis, "alpha_z": 1 / 3, "tau": 0.1 + 0.2, "name": "x"}
-        self.arrays = {"w_pos": rng.normal(size=(3, n_basis)), "w_ori": rng.normal(size=(3, n_basis)),
+        self.arrays = {"w_pos": rng.normal(size=(3, n_basis)),
+                       "w_ori": rng.normal(size=(3, n_basis)),
                        "centres": np.linspace(0, 1, n_basis), "flags": np.arange(4, dtype=np.int32)}
 
     def to_arrays(self):
@@ -118,7 +119,9 @@ def test_a_failing_migration_rolls_back(db, monkeypatch):
         Store(db)
     c = sqlite3.connect(db)
     assert c.execute("SELECT MAX(version) FROM schema_version").fetchone()[0] == SCHEMA_VERSION
-    assert c.execute("SELECT COUNT(*) FROM sqlite_master WHERE name = 'half_done'").fetchone()[0] == 0
+    assert c.execute(
+        "SELECT COUNT(*) FROM sqlite_master WHERE name = 'half_done'"
+    ).fetchone()[0] == 0
 
 
 def test_newer_schema_is_refused(db):
@@ -151,7 +154,8 @@ def test_demonstration_round_trip_is_lossless(db):
     assert row["duration"] == demo.duration and row["sample_rate"] == 500.0
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=25, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(seed=st.integers(0, 2**32 - 1),
        scale=st.sampled_from([1e-300, 1e-9, 1.0, 1e6, 1e300]),
        n=st.integers(10, 40))
@@ -364,7 +368,8 @@ def test_dmp_blob_carries_its_params(db, tmp_path):
         blob_to_dmp_arrays(old)
     with Store(db) as s:
         dmp_id = s.add_dmp(dmp, s.add_demonstration(make_demo()))
-        blob = s.connection.execute("SELECT weights FROM dmps WHERE id = ?", (dmp_id,)).fetchone()[0]
+        blob = s.connection.execute("SELECT weights FROM dmps WHERE id = ?",
+                                    (dmp_id,)).fetchone()[0]
         s.connection.execute("UPDATE dmps SET params = '{}' WHERE id = ?", (dmp_id,))
         assert s.get_dmp_arrays(dmp_id)[0] == dmp.params  # read from the blob, not the column
     assert blob_to_dmp_arrays(blob)[0] == dmp.params

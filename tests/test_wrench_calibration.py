@@ -53,7 +53,8 @@ def estimate(q_O_TCP, dm=DM, com=COM, offset=OFFSET) -> list[float]:
     weight_O = np.array([0.0, 0.0, -9.81 * dm])
     r_O = quat_rotate(q_O_TCP, com)
     on_tool_O = np.concatenate([weight_O, np.cross(r_O, weight_O)])
-    on_tool_O += np.concatenate([quat_rotate(q_O_TCP, offset[:3]), quat_rotate(q_O_TCP, offset[3:])])
+    on_tool_O += np.concatenate([quat_rotate(q_O_TCP, offset[:3]),
+                                 quat_rotate(q_O_TCP, offset[3:])])
     return (-on_tool_O).tolist()
 
 
@@ -152,7 +153,8 @@ class CreepingArm:
 
     def __init__(self, creep: float, chatter: float = 0.0, creep_time: float = 0.5,
                  push_at: float = np.inf) -> None:
-        self.creep, self.chatter, self.creep_time, self.push_at = creep, chatter, creep_time, push_at
+        self.creep, self.chatter, self.creep_time, self.push_at = (
+            creep, chatter, creep_time, push_at)
         self.orientations = calibration_orientations()
         self.state = SimpleNamespace(joint_pos=PANDA_Q_REST.copy(), q=self.orientations[0])
         self.cycle = self.moved_at = self.moves = 0

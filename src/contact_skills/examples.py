@@ -1,14 +1,15 @@
 """A synthetic peg-in-hole demonstration for tests, benchmarks and ``contact-skills example``.
 
-:func:`synthetic_demonstration` returns a smooth, plausible hand-guided peg insertion: rest, approach
-above the hole (with a small tilt), descend, touch the chamfer (a stiff contact: a sharp force
-transient that overshoots and rings down), press the peg in, release and retract straight up to the
-start height. Positions and orientations are C3-smooth (septic smooth-step segments, zero velocity,
-acceleration and jerk at the segment ends); the wrench carries the contact transient and seeded
-sensor noise. The continuous-time signals do not depend on ``rate`` (only the sampling and the noise
-do), so a 100 Hz and a 1 kHz demonstration with the same seed describe the same motion.
+:func:`synthetic_demonstration` returns a smooth, plausible hand-guided peg insertion: rest,
+approach above the hole (with a small tilt), descend, touch the chamfer (a stiff contact: a sharp
+force transient that overshoots and rings down), press the peg in, release and retract straight up
+to the start height. Positions and orientations are C3-smooth (septic smooth-step segments, zero
+velocity, acceleration and jerk at the segment ends); the wrench carries the contact transient and
+seeded sensor noise. The continuous-time signals do not depend on ``rate`` (only the sampling and
+the noise do), so a 100 Hz and a 1 kHz demonstration with the same seed describe the same motion.
 
-The seed varies the hole position, the tilt, the contact stiffness, the pressing force and the noise.
+The seed varies the hole position, the tilt, the contact stiffness, the pressing force and the
+noise.
 """
 
 from __future__ import annotations
@@ -53,8 +54,8 @@ def synthetic_demonstration(
     Returns
     -------
     Demonstration
-        ``task="peg_in_hole"``, ``source="synthetic"``; ``meta`` holds the contact time ``t_contact``
-        (s), the hole position and the seed.
+        ``task="peg_in_hole"``, ``source="synthetic"``; ``meta`` holds the contact time
+        ``t_contact`` (s), the hole position and the seed.
     """
     if not duration >= 1.0:
         raise ValueError(f"duration must be at least 1 s, got {duration}")
@@ -77,7 +78,8 @@ def synthetic_demonstration(
     t = np.arange(n) / rate
     d = duration / 20.0  # the layout below is in units of a 20 s demonstration
 
-    # Approach above the hole (x, y) while lowering a little, then descend into the hole, then retract.
+    # Approach above the hole (x, y) while lowering a little, then descend into the hole, then
+    # retract.
     s_xy = _segment(t, 1.0 * d, 6.0 * d)
     s_down = _segment(t, 5.0 * d, 12.5 * d)
     s_up = _segment(t, 15.0 * d, 19.0 * d)

@@ -1,12 +1,13 @@
 """Running a skill on a real Franka: the robot and sensor from the command line, episodes with
 recovery, the loop's timing kept with each.
 
-``--robot fr3:IP`` or ``panda:IP`` selects the backend (:class:`~contact_skills.robot.franka_fr3.FR3Robot`,
-:class:`~contact_skills.robot.franka_panda.PandaRobot`); ``--ft netft:IP`` a flange sensor over
-RDT (its calibration read from the sensor's ``/netftapi2.xml``, or given as
+``--robot fr3:IP`` or ``panda:IP`` selects the backend
+(:class:`~contact_skills.robot.franka_fr3.FR3Robot`,
+:class:`~contact_skills.robot.franka_panda.PandaRobot`); ``--ft netft:IP`` a flange sensor over RDT
+(its calibration read from the sensor's ``/netftapi2.xml``, or given as
 ``netft:IP,cpf=...,cpt=...``) and ``--ft robot`` the robot's own external-wrench estimate
-(``robot,calibration=FILE``: less its pose-dependent bias, from ``contact-skills robot
-calibrate``; :mod:`~contact_skills.robot.wrench_calibration`).
+(``robot,calibration=FILE``: less its pose-dependent bias, from ``contact-skills robot calibrate``;
+:mod:`~contact_skills.robot.wrench_calibration`).
 
 :func:`run_episodes` is the hardware counterpart of :func:`~contact_skills.runtime.run_trials`:
 each episode starts with a smooth joint move back to the joints the arm had when the run began
@@ -107,7 +108,8 @@ def parse_calibration(xml_text: str) -> tuple[float, float]:
     (``cfgcpf``, ``cfgcpt``; ATI 9620-05-C section 10.5)."""
     root = ET.fromstring(xml_text)
     try:
-        return float(root.findtext("cfgcpf")), float(root.findtext("cfgcpt"))  # type: ignore[arg-type]
+        return (float(root.findtext("cfgcpf")),  # type: ignore[arg-type]
+                float(root.findtext("cfgcpt")))  # type: ignore[arg-type]
     except (TypeError, ValueError):
         raise ValueError("the sensor's netftapi2.xml has no cfgcpf/cfgcpt") from None
 

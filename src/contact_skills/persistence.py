@@ -21,10 +21,10 @@ One trial becomes one row of the store's ``episodes`` table (:mod:`contact_skill
   task's measurements, e.g. the peg's final ``depth`` in m), ``verdict`` (the task's reason for a
   failed task, or ``None``), ``offset`` (the shift vector (3,), m, base frame), ``n_basis`` of
   the DMP and ``source`` (:data:`SIMULATED`, or the real robot the episode ran on);
-- ``arrays``: the :class:`~contact_skills.runtime.execution.EpisodeRecord` arrays ``t, p, q, wrench, K,
-  p_c, q_c`` (one row per 1 ms cycle) as **float32**, to keep 1 kHz records small (a 13 s
-  peg-in-hole episode is 13,000 x 32 values). float32 keeps 7 significant digits: 0.06 um at a
-  0.5 m position, 1 us at 13 s, 1e-7 of a unit quaternion, far below the sensor noise
+- ``arrays``: the :class:`~contact_skills.runtime.execution.EpisodeRecord` arrays
+  ``t, p, q, wrench, K, p_c, q_c`` (one row per 1 ms cycle) as **float32**, to keep 1 kHz records
+  small (a 13 s peg-in-hole episode is 13,000 x 32 values). float32 keeps 7 significant digits:
+  0.06 um at a 0.5 m position, 1 us at 13 s, 1e-7 of a unit quaternion, far below the sensor noise
   (0.1 N) and the robot's repeatability (0.1 mm). :func:`load_record` returns float64.
 
 Compact episodes
@@ -202,7 +202,8 @@ def store_result(store: Store, result: TrialResult, *, dmp_id: int, task: str | 
         digest, n_cycles = record_hash(arrays), len(result.record)
         if compact:
             cycles = compact_cycles(result.record, marks)
-            arrays = {"cycle": cycles.astype(np.uint32), **{k: v[cycles] for k, v in arrays.items()}}
+            arrays = {"cycle": cycles.astype(np.uint32),
+                      **{k: v[cycles] for k, v in arrays.items()}}
     return store.add_episode(
         dmp_id=dmp_id, task=name, trial=result.trial, outcome=result.outcome,
         success=result.success, seed=result.seed, policy_id=policy_id,

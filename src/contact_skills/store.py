@@ -6,7 +6,8 @@ a plain row, readable without this package::
     SELECT t, x, y, z, fx FROM demo_samples WHERE demo_id = 1 ORDER BY idx;
 
 Schema (version :data:`SCHEMA_VERSION`; JSON columns hold UTF-8 JSON text, ``*blob`` columns the
-bytes of ``numpy.savez_compressed`` (episode arrays since version 2: :func:`series_to_blob`), ``created``/``updated`` ISO 8601 UTC text):
+bytes of ``numpy.savez_compressed`` (episode arrays since version 2: :func:`series_to_blob`),
+``created``/``updated`` ISO 8601 UTC text):
 
 - ``schema_version(version, applied)``: one row per applied migration.
 - ``demonstrations(id, task, source, sample_rate, n_samples, duration, notes, meta JSON, created)``
@@ -567,7 +568,8 @@ class Store:
                              "settings of its full-rate record")
         row = (
             dmp_id, policy_id, task, int(trial), None if seed is None else int(seed), outcome,
-            reason, int(bool(success)), None if stiffness is None else _json(stiffness, "stiffness"),
+            reason, int(bool(success)),
+            None if stiffness is None else _json(stiffness, "stiffness"),
             float(offset), _json(dict(metadata or {}), "episode metadata"),
             None if arrays is None else series_to_blob(arrays), _now(), int(bool(full_rate)),
             None if n_cycles is None else int(n_cycles), record_hash,

@@ -1,4 +1,5 @@
-"""Phase, truncated normalised Gaussian basis and the banded least-squares solver (paper eqs. 11-16).
+"""Phase, truncated normalised Gaussian basis and the banded least-squares solver
+(paper eqs. 11-16).
 
 Time units
 ----------
@@ -19,23 +20,23 @@ basis functions and ``m`` active functions per sample, against ``O(T N^2 + N^3)`
 
 Implementation: compiled loops (numba) lay out the exponents, numpy's vectorised ``exp`` evaluates
 them, and ``Psi^T Psi`` and ``Psi^T F`` are accumulated with BLAS from dense blocks of ``B``
-consecutive samples; a block touches about ``m + B N / T`` basis functions, and ``B`` is chosen so that
-the drift ``B N / T`` is about ``m / 16`` (at least 16 samples).
+consecutive samples; a block touches about ``m + B N / T`` basis functions, and ``B`` is chosen so
+that the drift ``B N / T`` is about ``m / 16`` (at least 16 samples).
 
 Regularisation
 --------------
 The widths of eq. 12 make neighbouring Gaussians overlap heavily and ``Psi^T Psi`` numerically
 singular for large ``N``, so eq. 16 is solved with a small ridge,
-``w = (Psi^T Psi + lambda I)^-1 Psi^T F`` with ``lambda = ridge * mean(diag(Psi^T Psi))``: relative to
-the Gram diagonal, so the same ``ridge`` means the same thing for any sample and basis count.
+``w = (Psi^T Psi + lambda I)^-1 Psi^T F`` with ``lambda = ridge * mean(diag(Psi^T Psi))``: relative
+to the Gram diagonal, so the same ``ridge`` means the same thing for any sample and basis count.
 Smaller ridges fit every demonstration tried (ones that end at rest, one that ends moving, both
 tasks' simulated teacher demonstrations) a little more closely, but the weights grow by orders of
-magnitude (heavily overlapping neighbours cancel each other with large opposite weights) and the banded and
-dense solutions drift apart. The default, 1e-6, keeps the weights within about two orders of
-magnitude of the targets and the two solvers in close agreement, at an accuracy cost far below the
-robot's repeatability; ``python bench/dmp_fit.py --ridge`` prints the trade-off. (A demonstration
-that ends moving was where the ridge looked costly; that cost was the fit's former end condition,
-not the ridge: :mod:`contact_skills.dmp.position`.)
+magnitude (heavily overlapping neighbours cancel each other with large opposite weights) and the
+banded and dense solutions drift apart. The default, 1e-6, keeps the weights within about two orders
+of magnitude of the targets and the two solvers in close agreement, at an accuracy cost far below
+the robot's repeatability; ``python bench/dmp_fit.py --ridge`` prints the trade-off. (A
+demonstration that ends moving was where the ridge looked costly; that cost was the fit's former end
+condition, not the ridge: :mod:`contact_skills.dmp.position`.)
 """
 
 from __future__ import annotations
@@ -191,7 +192,8 @@ class Basis:
         return basis_rows(z, self.c, self.alpha_z)
 
     def evaluate(self, z: NDArray[np.float64], weights: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Regressed channels ``sum_i psi_i(z_k) w_i`` (T, C) for weights (N, C) (eqs. 10, 18, 19)."""
+        """Regressed channels ``sum_i psi_i(z_k) w_i`` (T, C) for weights (N, C)
+        (eqs. 10, 18, 19)."""
         return self.rows(z).dot(weights)
 
     def dense(self, z: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -286,7 +288,8 @@ def fit_weights(
 def design_dense(
     z: NDArray[np.float64], c: NDArray[np.float64], h: NDArray[np.float64]
 ) -> NDArray[np.float64]:
-    """The full, untruncated ``Psi`` (T, N) of eq. 11: the dense reference for tests and benchmarks."""
+    """The full, untruncated ``Psi`` (T, N) of eq. 11: the dense reference for tests and
+    benchmarks."""
     expo = -h * (np.asarray(z, dtype=float)[:, None] - c) ** 2
     psi = np.exp(expo - expo.max(axis=1, keepdims=True))
     return psi / psi.sum(axis=1, keepdims=True)
@@ -317,7 +320,8 @@ def fit_weights_dense(
 
 @jit
 def _exponents(z, lo, count, c, h, m, out):  # pragma: no cover - compiled
-    """``out[k, a] = m_k - h_i (z_k - c_i)^2`` for ``i = lo_k + a``, ``a < count_k``; ``-inf`` beyond."""
+    """``out[k, a] = m_k - h_i (z_k - c_i)^2`` for ``i = lo_k + a``, ``a < count_k``; ``-inf``
+    beyond."""
     for k in range(z.shape[0]):
         for a in range(count[k]):
             d = z[k] - c[lo[k] + a]
@@ -328,7 +332,8 @@ def _exponents(z, lo, count, c, h, m, out):  # pragma: no cover - compiled
 
 @jit
 def _normal_equations(lo, count, values, targets, block, band, rhs):  # pragma: no cover - compiled
-    """Accumulate ``Psi^T Psi`` (lower band, transposed) and ``Psi^T F`` block by block with BLAS."""
+    """Accumulate ``Psi^T Psi`` (lower band, transposed) and ``Psi^T F`` block by block with
+    BLAS."""
     width = band.shape[1]
     for start in range(0, lo.shape[0], block):
         stop = min(start + block, lo.shape[0])

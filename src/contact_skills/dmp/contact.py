@@ -46,7 +46,8 @@ MAX_ROLLOUT_SAMPLES = 100_000_000
 
 SETTLE_POSITION_TOL = 1e-5
 """Default position tolerance (m) of a settled rollout: a tenth of the Franka Panda's specified
-position repeatability (0.1 mm), so the settled reference is at the goal as far as the robot can tell."""
+position repeatability (0.1 mm), so the settled reference is at the goal as far as the robot can
+tell."""
 
 SETTLE_ORIENTATION_TOL = 1e-4
 """Default orientation tolerance (rad) of a settled rollout: at a 0.1 m lever arm, the position
@@ -117,13 +118,16 @@ def regression_problem(
     alpha: float = 6.25,
     beta: float | None = None,
 ) -> RegressionProblem:
-    """Phase, basis and the 12 regression targets of a demonstration (see :meth:`ContactDMP.fit`)."""
+    """Phase, basis and the 12 regression targets of a demonstration
+    (see :meth:`ContactDMP.fit`)."""
     beta = alpha / 4.0 if beta is None else beta
     t = np.asarray(demo.t, dtype=float)
     if len(t) < 3:
         raise ValueError(f"a demonstration needs at least 3 samples to fit a DMP, got {len(t)}")
     if isinstance(n_basis, bool) or not isinstance(n_basis, (int, np.integer)):
-        raise ValueError(f"n_basis must be an integer, got {n_basis!r}")  # noqa: TRY004 - API says ValueError
+        raise ValueError(  # noqa: TRY004 - API says ValueError
+            f"n_basis must be an integer, got {n_basis!r}"
+        )
     if not 1 <= n_basis <= len(t):
         raise ValueError(
             f"n_basis must be between 1 and the number of samples ({len(t)}), got {n_basis}"
@@ -304,8 +308,8 @@ class ContactDMP:
         dt
             Sample period in s (any rate: the phase is continuous in time).
         goal
-            ``None`` (the demonstrated goal), a position goal (3,), or a pose ``(p, q)``. The shape is
-            kept by the ``g - x_0`` scaling of eqs. 10 and 18 on non-degenerate axes.
+            ``None`` (the demonstrated goal), a position goal (3,), or a pose ``(p, q)``. The shape
+            is kept by the ``g - x_0`` scaling of eqs. 10 and 18 on non-degenerate axes.
         tau
             Time constant in s; default: the fitted one. The movement lasts
             ``duration * tau / self.tau``: a larger ``tau`` is slower, with the same path.
@@ -398,16 +402,21 @@ class ContactDMP:
         return self._pose((goal, self.g_o), "goal")
 
     @staticmethod
-    def _pose(pose: tuple[ArrayLike, ArrayLike], what: str) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def _pose(
+        pose: tuple[ArrayLike, ArrayLike], what: str
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         p, q = np.asarray(pose[0], dtype=float), np.asarray(pose[1], dtype=float)
         if q.shape != (4,) or not np.all(np.isfinite(q)):
-            raise ValueError(f"{what} orientation must be a finite quaternion (4,), got shape {q.shape}")
+            raise ValueError(
+                f"{what} orientation must be a finite quaternion (4,), got shape {q.shape}"
+            )
         if p.shape != (3,) or not np.all(np.isfinite(p)):
             raise ValueError(f"{what} position must be finite with shape (3,), got shape {p.shape}")
         return p, quat_normalize(q)
 
     def to_arrays(self) -> tuple[dict[str, Any], dict[str, NDArray[np.float64]]]:
-        """JSON-able scalar parameters and the weight arrays; :meth:`from_arrays` inverts it exactly."""
+        """JSON-able scalar parameters and the weight arrays; :meth:`from_arrays` inverts it
+        exactly."""
         params: dict[str, Any] = {
             "n_basis": self.n_basis,
             "alpha_z": self.alpha_z,
@@ -432,7 +441,8 @@ class ContactDMP:
 
     @classmethod
     def from_arrays(cls, params: dict[str, Any], arrays: dict[str, ArrayLike]) -> ContactDMP:
-        """Rebuild a DMP from :meth:`to_arrays` output; ``ValueError`` on missing keys or bad shapes."""
+        """Rebuild a DMP from :meth:`to_arrays` output; ``ValueError`` on missing keys or bad
+        shapes."""
         missing = [k for k in ("n_basis", *_PARAM_SHAPES) if k not in params] + [
             k for k in _ARRAY_WIDTHS if k not in arrays
         ]
@@ -454,7 +464,8 @@ class ContactDMP:
             value = np.array(arrays[key], dtype=float)
             if value.shape != (n_basis, width):
                 raise ValueError(
-                    f"ContactDMP.from_arrays: {key} must have shape ({n_basis}, {width}), got {value.shape}"
+                    f"ContactDMP.from_arrays: {key} must have shape ({n_basis}, {width}), "
+                    f"got {value.shape}"
                 )
             weights[key] = value
         return cls(n_basis=int(n_basis), **vectors, **weights)
@@ -471,7 +482,8 @@ def _settle(
     tol: NDArray[np.float64],
     gains: tuple[float, float, float, float],
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Continue a rollout past the end of the movement until it has settled (``ContactDMP.rollout``).
+    """Continue a rollout past the end of the movement until it has settled
+    (``ContactDMP.rollout``).
 
     ``pos`` and ``rot`` are the state and forcing at the last sample ``k`` (``(x, v, f)``,
     ``(q, omega, f^o)``), ``ends`` the forcing terms at the held phase ``z(span)``, faded out by

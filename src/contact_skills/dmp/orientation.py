@@ -7,10 +7,10 @@ Transformation system::
     q_{k+1} = exp(dt omega_{k+1} / 2) * q_k                                               (eq. 8)
 
 Two readings of the paper follow Ude et al.: the damping term is ``tau omega`` (Ude's ``eta``; the
-paper's eq. 17 drops the ``tau`` that eq. 9 has), and ``D_o`` uses the *initial* orientation ``q_0``,
-the quaternion counterpart of ``g - x_0`` (eq. 18's ``conj(q)``). The factor 2 makes ``D_o`` the rotation
-vector from ``q_0`` to ``g^o``, matching the attractor term. Logarithms of ``g^o * conj(q)`` take the
-shorter way round (``q`` and ``-q`` are the same rotation).
+paper's eq. 17 drops the ``tau`` that eq. 9 has), and ``D_o`` uses the *initial* orientation
+``q_0``, the quaternion counterpart of ``g - x_0`` (eq. 18's ``conj(q)``). The factor 2 makes
+``D_o`` the rotation vector from ``q_0`` to ``g^o``, matching the attractor term. Logarithms of
+``g^o * conj(q)`` take the shorter way round (``q`` and ``-q`` are the same rotation).
 
 The discretisation is that of :mod:`contact_skills.dmp.position` with angular velocities in place of
 velocities: backward angular velocities ``omega_k = 2 log(q_k * conj(q_{k-1})) / dt`` (eq. 7), with
@@ -20,9 +20,9 @@ eq. 8, so a rollout at the demonstration's rate reproduces it exactly. A degener
 (small net rotation about it compared with the excursion) uses unit scaling, as for positions.
 
 Unlike eq. 9 the quaternion system is not linear, so the ``D_o`` rescaling keeps the shape only
-approximately, and a new goal is not reached exactly at the end of the movement; with the forcing term
-faded out after the end, eq. 17 is the rotational spring of Ude et al., which converges to ``g^o``
-from any orientation less than 180 degrees from it (``settle=True`` of
+approximately, and a new goal is not reached exactly at the end of the movement; with the forcing
+term faded out after the end, eq. 17 is the rotational spring of Ude et al., which converges to
+``g^o`` from any orientation less than 180 degrees from it (``settle=True`` of
 :meth:`contact_skills.dmp.ContactDMP.rollout`).
 """
 
@@ -69,7 +69,8 @@ def regression_target(
     alpha: float,
     beta: float,
 ) -> NDArray[np.float64]:
-    """``F`` of eq. 16 for quaternions ``q`` (T, 4): ``f^o_tar / (D_o z)``, goal ``g^o = q_{T-1}``."""
+    """``F`` of eq. 16 for quaternions ``q`` (T, 4): ``f^o_tar / (D_o z)``, goal
+    ``g^o = q_{T-1}``."""
     omega = boundary_velocities(angular_velocity(q[:-1], q[1:], dt))
     f = transformation_target(goal_error(q[-1], q), omega, dt, tau, alpha, beta)
     return f / (scale(goal_error(q[-1], q[0]), scaled) * z[:, None])

@@ -9,39 +9,41 @@ with ``s = g - x_0`` (eq. 10's shape-preserving scaling) or ``s = 1`` on a degen
 Discretisation, consistent between fit and rollout
 --------------------------------------------------
 The demonstration ``x_0 .. x_{T-1}``, sampled every ``dt``, has backward velocities
-``v_k = (x_k - x_{k-1}) / dt`` for ``k = 1 .. T-1``, central accelerations ``a_k = (v_{k+1} - v_k) / dt``
-and central velocities ``vhat_k = (v_k + v_{k+1}) / 2``; the forcing target (eq. 14) is
-``f_k = tau^2 a_k - alpha (beta (g - x_k) - tau vhat_k)`` at phase ``z_k = z(k dt)``: the ordinary
-second-order central differences. The integrator solves the same equation for ``a_k`` from the state
-at the *start* of the step, with ``vhat_k = v_k + dt a_k / 2``,
+``v_k = (x_k - x_{k-1}) / dt`` for ``k = 1 .. T-1``, central accelerations
+``a_k = (v_{k+1} - v_k) / dt`` and central velocities ``vhat_k = (v_k + v_{k+1}) / 2``; the forcing
+target (eq. 14) is ``f_k = tau^2 a_k - alpha (beta (g - x_k) - tau vhat_k)`` at phase
+``z_k = z(k dt)``: the ordinary second-order central differences. The integrator solves the same
+equation for ``a_k`` from the state at the *start* of the step, with ``vhat_k = v_k + dt a_k / 2``,
 
     a_k = (alpha beta (g - x_k) - alpha tau v_k + f(z_k)) / (tau^2 + alpha tau dt / 2)
     v_{k+1} = v_k + dt a_k,        x_{k+1} = x_k + dt v_{k+1},
 
-so that with ``f(z_k) = f_k`` it reproduces the demonstration exactly at the demonstration's rate; at
-any other ``dt`` it is a second-order (Stormer-Verlet-like) scheme for eq. 9. (Sampling the forcing at
-the end of the step instead, as the ``movement_primitives`` library does, leaves an error floor.)
+so that with ``f(z_k) = f_k`` it reproduces the demonstration exactly at the demonstration's rate;
+at any other ``dt`` it is a second-order (Stormer-Verlet-like) scheme for eq. 9. (Sampling the
+forcing at the end of the step instead, as the ``movement_primitives`` library does, leaves an error
+floor.)
 
-Boundary conditions (:func:`boundary_velocities`): the rollout starts at rest, so ``v_0 = 0``. At the
-end the demonstration is continued with its own end velocity and acceleration,
-``v_T = 2 v_{T-1} - v_{T-2}`` (``a_{T-1} = a_{T-2}``), not brought to rest: a demonstration that ends
-while still moving would otherwise carry a spurious deceleration ``-v_{T-1} / dt`` in its last target,
-a spike the basis cannot represent and the least-squares fit smears over the last basis functions.
-For a demonstration that ends at rest both conditions give ``v_T = 0``. What happens after the end
-(the forcing term faded out, the attractor settling at the goal) is defined in :mod:`contact_skills.dmp`.
+Boundary conditions (:func:`boundary_velocities`): the rollout starts at rest, so ``v_0 = 0``. At
+the end the demonstration is continued with its own end velocity and acceleration,
+``v_T = 2 v_{T-1} - v_{T-2}`` (``a_{T-1} = a_{T-2}``), not brought to rest: a demonstration that
+ends while still moving would otherwise carry a spurious deceleration ``-v_{T-1} / dt`` in its last
+target, a spike the basis cannot represent and the least-squares fit smears over the last basis
+functions. For a demonstration that ends at rest both conditions give ``v_T = 0``. What happens
+after the end (the forcing term faded out, the attractor settling at the goal) is defined
+in :mod:`contact_skills.dmp`.
 
 Degenerate axes
 ---------------
-Eq. 16 divides the target by ``s = g - x_0``, which is ill-conditioned when an axis returns to where it
-started (the peg goes down and back up): the weights blow up and a goal change rescales the whole
+Eq. 16 divides the target by ``s = g - x_0``, which is ill-conditioned when an axis returns to where
+it started (the peg goes down and back up): the weights blow up and a goal change rescales the whole
 excursion by ``(g' - x_0) / (g - x_0)``. An axis is therefore scaled by ``g - x_0`` only if
 ``|g - x_0|`` is at least :data:`SCALE_FRACTION` of the axis' peak-to-peak excursion in the
-demonstration and above an absolute floor; otherwise it uses unit scaling, ``s = 1``, and a goal change
-on that axis moves the attractor only (the forcing term, the learnt shape, is unchanged). The
+demonstration and above an absolute floor; otherwise it uses unit scaling, ``s = 1``, and a goal
+change on that axis moves the attractor only (the forcing term, the learnt shape, is unchanged). The
 trajectory then shifts by the critically damped step response to ``g' - g``: with the default
-``tau = T`` that covers ``1 - exp(-alpha/2) (1 + alpha/2)``, about 82 %, of the goal change by the end
-of the movement (``alpha = 6.25``); a rollout with ``settle=True`` continues until the rest is covered
-too (:meth:`contact_skills.dmp.ContactDMP.rollout`).
+``tau = T`` that covers ``1 - exp(-alpha/2) (1 + alpha/2)``, about 82 %, of the goal change by the
+end of the movement (``alpha = 6.25``); a rollout with ``settle=True`` continues until the rest is
+covered too (:meth:`contact_skills.dmp.ContactDMP.rollout`).
 """
 
 from __future__ import annotations
@@ -103,7 +105,8 @@ def scale(offset: NDArray[np.float64], scaled: NDArray[np.bool_]) -> NDArray[np.
 
 
 def boundary_velocities(inner: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Backward velocities ``v_0 .. v_T`` (T + 1, n) from the demonstrated ``v_1 .. v_{T-1}`` (T - 1, n).
+    """Backward velocities ``v_0 .. v_T`` (T + 1, n) from the demonstrated
+    ``v_1 .. v_{T-1}`` (T - 1, n).
 
     ``v_0 = 0`` (the rollout starts at rest) and ``v_T = 2 v_{T-1} - v_{T-2}`` (the demonstrated end
     velocity and acceleration carried on; module docstring). Needs ``T >= 3``.
@@ -162,7 +165,8 @@ def velocity_update(error, v, f, dt, tau, alpha, beta):  # type: ignore[no-untyp
 
 @jit
 def step(x, v, f, g, dt, tau, alpha, beta):  # type: ignore[no-untyped-def]
-    """One integration step of eq. 9: ``(x_k, v_k) -> (x_{k+1}, v_{k+1})`` for forcing ``f = f(z_k)``.
+    """One integration step of eq. 9: ``(x_k, v_k) -> (x_{k+1}, v_{k+1})`` for forcing
+    ``f = f(z_k)``.
 
     Scalars or arrays (per axis).
     """
@@ -246,10 +250,10 @@ def remaining_excursion(
 
     ``error`` and ``velocity`` are (T, n) (goal errors and velocities; for orientation the rotation
     vector ``2 log(g^o * conj(q))`` and ``omega``). Without forcing eq. 9 is a linear spring with
-    natural frequency ``w_n = sqrt(alpha beta) / tau``; critically damped (``beta = alpha / 4``), its
-    error from ``(e, v)`` stays below ``|e| + |e + v / w_n| / e_1`` (``e_1`` = Euler's number), at most
-    ``1 + 1 / e_1`` times this measure, and decays to zero. The rollout stops settling once it is below the
-    tolerance (:meth:`contact_skills.dmp.ContactDMP.rollout`).
+    natural frequency ``w_n = sqrt(alpha beta) / tau``; critically damped (``beta = alpha / 4``),
+    its error from ``(e, v)`` stays below ``|e| + |e + v / w_n| / e_1`` (``e_1`` = Euler's number),
+    at most ``1 + 1 / e_1`` times this measure, and decays to zero. The rollout stops settling once
+    it is below the tolerance (:meth:`contact_skills.dmp.ContactDMP.rollout`).
     """
     omega_n = np.sqrt(alpha * beta) / tau
     return np.linalg.norm(error, axis=-1) + np.linalg.norm(velocity, axis=-1) / omega_n

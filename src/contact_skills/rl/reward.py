@@ -124,8 +124,10 @@ def reward_terms(p: ArrayLike, q: ArrayLike, wrench: ArrayLike, p_d: ArrayLike, 
     """
     w = np.asarray(wrench, dtype=float).reshape(6)
     w_d = np.asarray(wrench_d, dtype=float).reshape(6)
-    e_pos = float(np.linalg.norm(np.asarray(p, float).reshape(3) - np.asarray(p_d, float).reshape(3)))
-    e_o = float(orientation_error(np.asarray(q, float).reshape(4), np.asarray(q_d, float).reshape(4)))
+    e_pos = float(np.linalg.norm(np.asarray(p, float).reshape(3)
+                                 - np.asarray(p_d, float).reshape(3)))
+    e_o = float(orientation_error(np.asarray(q, float).reshape(4),
+                                  np.asarray(q_d, float).reshape(4)))
     return {
         "goal": params.w_goal * kappa(outcome, params),
         "p": params.w_p * _L(e_pos / params.e_p),

@@ -215,7 +215,8 @@ def _add_arm(spec: mujoco.MjSpec, arm: np.ndarray, limits: FrankaLimits) -> mujo
     for i, (a, d, alpha) in enumerate(PANDA_MDH):
         # Frame i = RotX(alpha_{i-1}) TransX(a_{i-1}) TransZ(d_i) RotZ(q_i) relative to frame i-1.
         pos = [a, -d * np.sin(alpha), d * np.cos(alpha)]
-        body = parent.add_body(name=f"link{i + 1}", pos=[float(x) for x in pos], quat=_quat_x(alpha))
+        body = parent.add_body(name=f"link{i + 1}", pos=[float(x) for x in pos],
+                               quat=_quat_x(alpha))
         body.explicitinertial = True
         body.mass = float(PANDA_MASS[i])
         body.ipos = [float(x) for x in PANDA_COM[i]]
@@ -259,8 +260,9 @@ def _add_sensor_and_tool(spec: mujoco.MjSpec, link7: mujoco.MjsBody, with_ft_sen
         sensor.ipos = [0, 0, h / 2]
         ir = FT_SENSOR_MASS * (3 * r * r + h * h) / 12
         sensor.inertia = [ir, ir, FT_SENSOR_MASS * r * r / 2]
-        g = sensor.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[r, h / 2, 0], pos=[0, 0, h / 2],
-                            contype=0, conaffinity=0, group=1, rgba=[0.25, 0.25, 0.3, 1])
+        g = sensor.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[r, h / 2, 0],
+                            pos=[0, 0, h / 2], contype=0, conaffinity=0, group=1,
+                            rgba=[0.25, 0.25, 0.3, 1])
         g.mass = 0.0
         tool = sensor.add_body(name="tool", pos=[0, 0, h])
     else:
