@@ -121,6 +121,38 @@ def test_the_difference_interval_is_newcombe_s():
     assert hi < 0 < report.difference_interval(96, 100, 90, 100)[1]
 
 
+def test_paired_counts_pair_each_training_seed_with_the_baseline_s_trials():
+    base = [True, False, False, True]
+    sac = [True, True, False, False] + [True, True, True, True]  # two seeds on those trials
+    assert report.paired_counts(sac, base) == (1 + 2, 1 + 0, 8)
+    assert report.paired_counts(sac[:3], base) is None and report.paired_counts([], []) is None
+
+
+@pytest.mark.parametrize("a_only, b_only", [(11, 0), (17, 1), (3, 4), (0, 0), (40, 25)])
+def test_the_sign_test_is_scipy_s_exact_binomial_test(a_only, b_only):
+    from scipy.stats import binomtest
+
+    want = 1.0 if a_only + b_only == 0 else binomtest(a_only, a_only + b_only).pvalue
+    assert report.sign_test(a_only, b_only) == pytest.approx(want, rel=1e-9)
+
+
+def test_the_verdict_pairs_sac_with_the_baseline_trial_by_trial(tmp_path):
+    """Rows that carry their trials' successes: the verdict counts the trials only one side
+    won (SAC's two training seeds each against the baseline's trials) and tests the split."""
+    res = _results(PAPER_ORDER, PAPER_ORDER, {100: 0.9, 1000: 0.8, 10_000: 0.5})
+    const = "best constant K1200,25"
+    base = _cond("adhesive-strip", const, 6, 10)
+    base["trial_successes"] = [True] * 6 + [False] * 4
+    sac = _cond("adhesive-strip", "SAC", 19, 20)
+    sac["trial_successes"] = [True] * 10 + [True] * 5 + [False] + [True] * 4
+    res["offset_sweep"] = [sac]
+    res["baselines"] = {"adhesive-strip": {"n_basis": 500, "rows": [base], "searches": {
+        "constant": _search(const, [4]), "schedule": _search(const, [4])}}}
+    text = " ".join(report.write_report(res, tmp_path).read_text().split())
+    assert ("0 mm: +35 pts (+5 to +64) vs best constant K1200,25 [paired trials: SAC alone "
+            "succeeded in 8, the baseline alone in 1, of 20; sign test p = 0.039]") in text
+
+
 def test_report_judges_sac_against_the_searched_baselines(tmp_path):
     """SAC is compared with the better of the best constant and the schedule at every offset,
     not with the paper's three; the peg, with no SAC, gets no claim."""

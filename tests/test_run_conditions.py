@@ -96,3 +96,8 @@ def test_a_batch_of_conditions_is_the_serial_run(tmp_path):
     again = run_conditions(batch, conds, SETTINGS, workers=SerialExecutor())
     assert [r["ran"] for r in again] == [0] * 4
     assert [r["episode_ids"] for r in again] == [r["episode_ids"] for r in together]
+    # each trial's success, in trial order, is its stored episode's (the report pairs them)
+    assert [r["trial_successes"] for r in again] == [
+        [batch.get_episode(i, with_arrays=False).success for i in r["episode_ids"]]
+        for r in again]
+    assert [sum(r["trial_successes"]) for r in again] == [r["successes"] for r in again]

@@ -443,7 +443,8 @@ def run_conditions(store: Store, conds: list[Condition], settings: Settings, *,
     batch's total at once) and advances as its trials finish.
 
     Returns one summary per condition, in order: ``n``, ``successes``, ``success_rate``,
-    ``failures`` (kind -> count), ``ran`` (trials run now), ``episode_ids`` by trial, the
+    ``failures`` (kind -> count), ``ran`` (trials run now), ``episode_ids`` and
+    ``trial_successes`` by trial (trial ``i`` is alike in every condition: pairs), the
     condition's fields and ``seconds`` (wall time from the batch's start to the condition's last
     trial). A summary depends only on the condition and the stored episodes, never on what else
     was in the batch.
@@ -517,7 +518,9 @@ def _summary(store: Store, cond: Condition, settings: Settings, ran: int, second
             "success_rate": successes / len(ordered) if ordered else float("nan"),
             "failures": dict(failures.most_common()),
             "successes_not_completed": dict(not_completed.most_common()),
-            "episode_ids": [r["id"] for r in ordered], "ran": ran, "seconds": seconds}
+            "episode_ids": [r["id"] for r in ordered],
+            "trial_successes": [bool(r["success"]) for r in ordered], "ran": ran,
+            "seconds": seconds}
 
 
 # --- stages --------------------------------------------------------------------------------------
@@ -541,6 +544,7 @@ def _aggregate(summaries: list[dict[str, Any]], seeds: list[int]) -> dict[str, A
             "failures": dict(failures.most_common()),
             "successes_not_completed": dict(errors_when_done.most_common()),
             "episode_ids": [i for r in summaries for i in r["episode_ids"]],
+            "trial_successes": [k for r in summaries for k in r["trial_successes"]],
             "ran": sum(r["ran"] for r in summaries),
             "seconds": max(r["seconds"] for r in summaries),
             "per_demo": [{"demo_seed": seed, "dmp_id": r["dmp_id"], "n": r["n"],

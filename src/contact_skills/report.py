@@ -52,6 +52,28 @@ def difference_interval(k1: int, n1: int, k2: int, n2: int,
             d + math.sqrt((u1 - p1) ** 2 + (p2 - l2) ** 2))
 
 
+def paired_counts(a: Sequence[bool], b: Sequence[bool]) -> tuple[int, int, int] | None:
+    """On the same trials, how often ``a`` alone succeeded, ``b`` alone, and of how many pairs.
+    ``a`` may hold several runs of ``b``'s trials one after the other (SAC's training seeds, each
+    on every demonstration's trials, against a baseline on those trials): each is paired with
+    ``b``. ``None`` if the lengths do not pair (or either is empty)."""
+    if not a or not b or len(a) % len(b):
+        return None
+    runs = [a[i:i + len(b)] for i in range(0, len(a), len(b))]
+    a_only = sum(x and not y for run in runs for x, y in zip(run, b))
+    b_only = sum(y and not x for run in runs for x, y in zip(run, b))
+    return a_only, b_only, len(a)
+
+
+def sign_test(a_only: int, b_only: int) -> float:
+    """Exact two-sided sign test (McNemar's exact test) of the discordant pairs: the chance of a
+    split at least this uneven if either side were as likely to win each pair."""
+    n, m = a_only + b_only, min(a_only, b_only)
+    if n == 0:
+        return 1.0
+    return min(1.0, 2 * sum(math.comb(n, i) for i in range(m + 1)) / 2 ** n)
+
+
 def _pct(x: float) -> str:
     return "n/a" if x is None or math.isnan(x) else f"{100 * x:.0f} %"
 
@@ -250,7 +272,9 @@ def _search_line(kind: str, search: Mapping[str, Any]) -> str:
 def _verdict(task: str, cell: Mapping[tuple[str, float], Mapping[str, Any]],
              baselines: Sequence[str], offsets: Sequence[float]) -> str:
     """One sentence: does SAC beat the best of ``baselines`` at each offset, and by how much
-    (the difference with its :func:`difference_interval`; "clearly" where that excludes 0)."""
+    (the difference with its :func:`difference_interval`, "clearly" where that excludes 0; and
+    paired trial by trial, :func:`paired_counts` with its :func:`sign_test`, where the rows
+    carry their trials' successes)."""
     if not any(("SAC", o) in cell for o in offsets):
         return (f"**{task}: no learned adaptation was run on this task**, so nothing is claimed "
                 "for it; the baselines stand alone.")
@@ -269,9 +293,18 @@ def _verdict(task: str, cell: Mapping[tuple[str, float], Mapping[str, Any]],
         return difference_interval(sac["successes"], sac["n"], best["successes"], best["n"])
 
     clear = [g for g in gaps if interval(g[0], g[2])[0] > 0]
+    def paired(o: float, best: Mapping[str, Any]) -> str:
+        counts = paired_counts(cell[("SAC", o)].get("trial_successes", ()),
+                               best.get("trial_successes", ()))
+        if counts is None:
+            return ""
+        a_only, b_only, pairs = counts
+        return (f" [paired trials: SAC alone succeeded in {a_only}, the baseline alone in "
+                f"{b_only}, of {pairs}; sign test p = {sign_test(a_only, b_only):.2g}]")
+
     spread = ", ".join(
         f"{1e3 * o:g} mm: {100 * d:+.0f} pts ({100 * lo:+.0f} to {100 * hi:+.0f}) vs "
-        f"{b['method']}" for o, d, b in gaps for lo, hi in [interval(o, b)])
+        f"{b['method']}{paired(o, b)}" for o, d, b in gaps for lo, hi in [interval(o, b)])
     verdict = ("beats the best baseline at every offset" if len(wins) == len(gaps) else
                "beats the best baseline at no offset" if not wins else
                "beats the best baseline at some offsets only")
