@@ -67,6 +67,23 @@ def test_offset_sweep_at_all_or_nothing(tmp_path, n):
     _ok(plots.plot_offset_sweep(results, tmp_path / "sweep.png"))
 
 
+def test_the_offset_sweep_draws_every_method(tmp_path, monkeypatch):
+    """More methods than colours (the paper's three, SAC, its variants, the baselines): each
+    its own line in the legend (the figure once had five colours and dropped the rest)."""
+    drawn, save = {}, plots._save
+
+    def keep(fig, path):
+        drawn["labels"] = fig.axes[0].get_legend_handles_labels()[1]
+        return save(fig, path)
+
+    monkeypatch.setattr(plots, "_save", keep)
+    methods = [f"method {i}" for i in range(len(plots.SWEEP_COLOURS) + 2)]
+    results = [{"method": m, "offset_y": o, "successes": 5, "n": 10}
+               for m in methods for o in (0.0, 0.001)]
+    _ok(plots.plot_offset_sweep(results, tmp_path / "sweep.png"))
+    assert drawn["labels"] == methods
+
+
 def test_sweep_and_basis_figures(tmp_path):
     results = [{"method": m, "offset_y": o, "successes": k, "n": 10}
                for m, k0 in (("low", 0), ("high", 9), ("SAC", 10)) for o, k in

@@ -1366,7 +1366,8 @@ def _figures(store: Store, results: dict[str, Any], settings: Settings, out: Pat
              for k, r in records.items()},
             fig_dir / "sac_force_error_y.png")
         figs["sac_kp_xyz"] = plots.plot_stiffness_xyz(rec_orig, fig_dir / "sac_kp_xyz.png")
-    figs["offset_sweep"] = plots.plot_offset_sweep(results["offset_sweep"],
+    strip_baselines = (results.get("baselines") or {}).get(STRIP, {}).get("rows", [])
+    figs["offset_sweep"] = plots.plot_offset_sweep(results["offset_sweep"] + strip_baselines,
                                                    fig_dir / "offset_sweep.png")
     if results["sensitivity"]:
         figs["sensitivity"] = plots.plot_sensitivity(results["sensitivity"],

@@ -239,22 +239,27 @@ def plot_stiffness_xyz(record, path: str | Path) -> Path:
     return _save(fig, path)
 
 
+SWEEP_COLOURS = ("tab:gray", "tab:orange", "tab:red", "tab:blue", "tab:green", "tab:purple",
+                 "tab:brown", "tab:pink", "tab:olive", "tab:cyan")
+"""The offset sweep's colours in the order of its methods (the paper's three and SAC first);
+more methods than colours change the marker."""
+
+
 def plot_offset_sweep(results: Sequence[Mapping[str, Any]], path: str | Path) -> Path:
     """Success rate (%) against the base-frame offset (mm) per method, with 95 % Wilson
     intervals; ``results`` are condition summaries (``method``, ``offset_y``, ``successes``,
     ``n``)."""
     fig, ax = plt.subplots(figsize=(8.0, 4.0))
     methods = list(dict.fromkeys(r["method"] for r in results))
-    for j, (m, c) in enumerate(zip(methods, ("tab:gray", "tab:orange", "tab:red", "tab:blue",
-                                             "tab:green"))):
+    for j, m in enumerate(methods):
+        c, marker = SWEEP_COLOURS[j % len(SWEEP_COLOURS)], "os^D"[j // len(SWEEP_COLOURS) % 4]
         rs = sorted((r for r in results if r["method"] == m), key=lambda r: r["offset_y"])
         x = np.array([1e3 * r["offset_y"] for r in rs]) + 0.03 * (j - len(methods) / 2)
         y = np.array([100 * r["successes"] / max(r["n"], 1) for r in rs])
         ci = np.array([wilson(r["successes"], r["n"]) for r in rs]) * 100
         # the interval's ends can miss 0 or 100 % by a rounding error at k = 0 or k = n
         yerr = np.maximum(0.0, [y - ci[:, 0], ci[:, 1] - y])
-        ax.errorbar(x, y, yerr=yerr, color=c, marker="o", capsize=3,
-                    label=m)
+        ax.errorbar(x, y, yerr=yerr, color=c, marker=marker, capsize=3, label=m)
     n = sorted({r["n"] for r in results})
     ax.set_xlabel("offset of the base frame along +y [mm]")
     ax.set_ylabel("success [%]")
