@@ -121,6 +121,22 @@ def test_the_difference_interval_is_newcombe_s():
     assert hi < 0 < report.difference_interval(96, 100, 90, 100)[1]
 
 
+def test_a_row_s_spread_across_demonstrations_needs_two_demonstrations():
+    """One demonstration and two training seeds: the training seeds' spread, and no spread
+    "across demos" (SAC's per_demo then lists the seeds); two demonstrations: both."""
+    row = {"n": 200, "successes": 180, "success_rate": 0.9, "train_rate_min": 0.84,
+           "train_rate_max": 0.96, "train_rate_sd": 0.085, "rate_min": 0.84, "rate_max": 0.96,
+           "rate_sd": 0.085, "per_train_seed": [{}, {}],
+           "per_demo": [{"demo_seed": 0}, {"demo_seed": 0}]}
+    one = report._ours(row)
+    assert "training seeds 84 %-96 %, sd 8 pts" in one and "demo" not in one
+    two = report._ours({**row, "per_demo": [{"demo_seed": s} for s in (0, 1, 0, 1)]})
+    assert "; demo x training seed 84 %-96 %" in two
+    plain = {k: v for k, v in row.items() if k != "per_train_seed"}
+    assert "; demos 84 %-96 %" in report._ours(
+        {**plain, "per_demo": [{"demo_seed": 0}, {"demo_seed": 1}]})
+
+
 def test_paired_counts_pair_each_training_seed_with_the_baseline_s_trials():
     base = [True, False, False, True]
     sac = [True, True, False, False] + [True, True, True, True]  # two seeds on those trials

@@ -86,8 +86,11 @@ def _ours(r: Mapping[str, Any] | None) -> str:
     if len(r.get("per_train_seed", ())) > 1:
         text += (f"; training seeds {_pct(r['train_rate_min'])}-{_pct(r['train_rate_max'])}, "
                  f"sd {100 * r['train_rate_sd']:.0f} pts")
-    if len(r.get("per_demo", ())) > 1:
-        text += (f"; demos {_pct(r['rate_min'])}-{_pct(r['rate_max'])}, "
+    # a SAC row's per_demo holds one entry per training seed and demonstration: a spread
+    # "across demos" of one demonstration would be the seeds' again
+    if len({d["demo_seed"] for d in r.get("per_demo", ())}) > 1:
+        what = "demos" if len(r.get("per_train_seed", ())) <= 1 else "demo x training seed"
+        text += (f"; {what} {_pct(r['rate_min'])}-{_pct(r['rate_max'])}, "
                  f"sd {100 * r['rate_sd']:.0f} pts")
     return text
 
