@@ -1195,9 +1195,8 @@ def reproduce(
     write OUT/report.md with the table and figures. An interrupted run resumes where it stopped
     (finished stages are reused from the store; every trial is stored as it finishes). Shows the
     stage, and each condition's trials done / total with an ETA."""
-    from contact_skills.experiments import reproduce as run_all
-
     from contact_skills.experiments import Settings
+    from contact_skills.experiments import reproduce as run_all
 
     if quick and paper:
         raise typer.BadParameter("choose one of --quick and --paper", param_hint="'--paper'")
