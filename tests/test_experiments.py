@@ -137,11 +137,32 @@ def test_a_row_s_spread_across_demonstrations_needs_two_demonstrations():
         {**plain, "per_demo": [{"demo_seed": 0}, {"demo_seed": 1}]})
 
 
+def _flags(blocks):
+    """A row's ``trial_successes`` and ``per_demo`` from ``[(demo seed, successes), ...]``."""
+    return {"trial_successes": [x for _, f in blocks for x in f],
+            "per_demo": [{"demo_seed": d, "n": len(f)} for d, f in blocks]}
+
+
 def test_paired_counts_pair_each_training_seed_with_the_baseline_s_trials():
     base = [True, False, False, True]
     sac = [True, True, False, False] + [True, True, True, True]  # two seeds on those trials
-    assert report.paired_counts(sac, base) == (1 + 2, 1 + 0, 8)
-    assert report.paired_counts(sac[:3], base) is None and report.paired_counts([], []) is None
+    a, b = report.paired_trials(_flags([(0, sac[:4]), (0, sac[4:])]), _flags([(0, base)]))
+    assert (a, b) == (sac, base + base)
+    assert report.paired_counts(a, b) == (1 + 2, 1 + 0, 8)
+    with pytest.raises(ValueError, match="equal lengths"):
+        report.paired_counts(sac[:3], base)
+    assert report.paired_trials({}, _flags([(0, base)])) == ([], [])
+
+
+def test_paired_trials_pair_trials_of_the_same_demonstration_only():
+    """Quick mode runs the baselines on the first demonstration only (``baseline_demos``):
+    SAC's trials on the second are left out, not paired with the first's."""
+    sac = _flags([(0, [True, False]), (1, [True, True]), (0, [False, False]), (1, [True, False])])
+    base = _flags([(0, [False, True])])
+    assert report.paired_trials(sac, base) == ([True, False, False, False],
+                                               [False, True, False, True])
+    both = _flags([(0, [False, True]), (1, [True, True])])
+    assert report.paired_trials(sac, both)[1] == [False, True, True, True] * 2
 
 
 @pytest.mark.parametrize("a_only, b_only", [(11, 0), (17, 1), (3, 4), (0, 0), (40, 25)])
@@ -158,9 +179,9 @@ def test_the_verdict_pairs_sac_with_the_baseline_trial_by_trial(tmp_path):
     res = _results(PAPER_ORDER, PAPER_ORDER, {100: 0.9, 1000: 0.8, 10_000: 0.5})
     const = "best constant K1200,25"
     base = _cond("adhesive-strip", const, 6, 10)
-    base["trial_successes"] = [True] * 6 + [False] * 4
+    base.update(_flags([(0, [True] * 6 + [False] * 4)]))
     sac = _cond("adhesive-strip", "SAC", 19, 20)
-    sac["trial_successes"] = [True] * 10 + [True] * 5 + [False] + [True] * 4
+    sac.update(_flags([(0, [True] * 10), (0, [True] * 5 + [False] + [True] * 4)]))
     res["offset_sweep"] = [sac]
     res["baselines"] = {"adhesive-strip": {"n_basis": 500, "rows": [base], "searches": {
         "constant": _search(const, [4]), "schedule": _search(const, [4])}}}

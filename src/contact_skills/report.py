@@ -52,17 +52,33 @@ def difference_interval(k1: int, n1: int, k2: int, n2: int,
             d + math.sqrt((u1 - p1) ** 2 + (p2 - l2) ** 2))
 
 
-def paired_counts(a: Sequence[bool], b: Sequence[bool]) -> tuple[int, int, int] | None:
-    """On the same trials, how often ``a`` alone succeeded, ``b`` alone, and of how many pairs.
-    ``a`` may hold several runs of ``b``'s trials one after the other (SAC's training seeds, each
-    on every demonstration's trials, against a baseline on those trials): each is paired with
-    ``b``. ``None`` if the lengths do not pair (or either is empty)."""
-    if not a or not b or len(a) % len(b):
-        return None
-    runs = [a[i:i + len(b)] for i in range(0, len(a), len(b))]
-    a_only = sum(x and not y for run in runs for x, y in zip(run, b))
-    b_only = sum(y and not x for run in runs for x, y in zip(run, b))
+def paired_counts(a: Sequence[bool], b: Sequence[bool]) -> tuple[int, int, int]:
+    """Of the trial pairs ``(a[i], b[i])``, how many only ``a`` succeeded in, how many only
+    ``b``, and how many pairs there are."""
+    if len(a) != len(b):
+        raise ValueError(f"paired trials need equal lengths, got {len(a)} and {len(b)}")
+    a_only = sum(x and not y for x, y in zip(a, b))
+    b_only = sum(y and not x for x, y in zip(a, b))
     return a_only, b_only, len(a)
+
+
+def paired_trials(a: Mapping[str, Any], b: Mapping[str, Any]) -> tuple[list[bool], list[bool]]:
+    """Two rows' trial successes, paired: trial ``i`` of a demonstration in ``a`` with trial
+    ``i`` of the same demonstration in ``b``. A row's ``trial_successes`` run in the order of its
+    ``per_demo`` blocks; a SAC row has one block per training seed and demonstration, each paired
+    with the baseline's block of that demonstration, and a demonstration the baseline did not run
+    on (``baseline_demos``) is left out. Empty if either row lacks its trials' successes."""
+    def blocks(row: Mapping[str, Any]) -> list[tuple[int, list[bool]]]:
+        flags, out, i = list(row.get("trial_successes", ())), [], 0
+        for d in row.get("per_demo", ()):
+            out.append((d["demo_seed"], flags[i:i + d["n"]]))
+            i += d["n"]
+        return out if flags and i == len(flags) else []
+
+    theirs = dict(blocks(b))
+    pairs = [(mine, theirs[demo]) for demo, mine in blocks(a)
+             if len(theirs.get(demo, ())) == len(mine)]
+    return ([x for mine, _ in pairs for x in mine], [y for _, other in pairs for y in other])
 
 
 def sign_test(a_only: int, b_only: int) -> float:
@@ -276,42 +292,40 @@ def _verdict(task: str, cell: Mapping[tuple[str, float], Mapping[str, Any]],
              baselines: Sequence[str], offsets: Sequence[float]) -> str:
     """One sentence: does SAC beat the best of ``baselines`` at each offset, and by how much
     (the difference with its :func:`difference_interval`, "clearly" where that excludes 0; and
-    paired trial by trial, :func:`paired_counts` with its :func:`sign_test`, where the rows
-    carry their trials' successes)."""
+    paired trial by trial, :func:`paired_trials` counted by :func:`paired_counts` with its
+    :func:`sign_test`, where the rows carry their trials' successes)."""
     if not any(("SAC", o) in cell for o in offsets):
         return (f"**{task}: no learned adaptation was run on this task**, so nothing is claimed "
                 "for it; the baselines stand alone.")
-    gaps = []
+    gaps = []  # (offset, SAC minus the best baseline, that baseline, the difference's interval)
     for o in offsets:
         if ("SAC", o) not in cell:
             continue
+        sac = cell[("SAC", o)]
         best = max((cell[(b, o)] for b in baselines if (b, o) in cell),
                    key=lambda r: r["success_rate"], default=None)
         if best is not None:
-            gaps.append((o, cell[("SAC", o)]["success_rate"] - best["success_rate"], best))
+            gaps.append((o, sac["success_rate"] - best["success_rate"], best,
+                         difference_interval(sac["successes"], sac["n"], best["successes"],
+                                             best["n"])))
     wins = [g for g in gaps if g[1] > 0]
+    clear = [g for g in gaps if g[3][0] > 0]
 
-    def interval(o: float, best: Mapping[str, Any]) -> tuple[float, float]:
-        sac = cell[("SAC", o)]
-        return difference_interval(sac["successes"], sac["n"], best["successes"], best["n"])
-
-    clear = [g for g in gaps if interval(g[0], g[2])[0] > 0]
     def paired(o: float, best: Mapping[str, Any]) -> str:
-        counts = paired_counts(cell[("SAC", o)].get("trial_successes", ()),
-                               best.get("trial_successes", ()))
-        if counts is None:
+        sac, base = paired_trials(cell[("SAC", o)], best)
+        if not sac:
             return ""
-        a_only, b_only, pairs = counts
+        a_only, b_only, pairs = paired_counts(sac, base)
         return (f" [paired trials: SAC alone succeeded in {a_only}, the baseline alone in "
                 f"{b_only}, of {pairs}; sign test p = {sign_test(a_only, b_only):.2g}]")
 
     spread = ", ".join(
         f"{1e3 * o:g} mm: {100 * d:+.0f} pts ({100 * lo:+.0f} to {100 * hi:+.0f}) vs "
-        f"{b['method']}{paired(o, b)}" for o, d, b in gaps for lo, hi in [interval(o, b)])
+        f"{b['method']}{paired(o, b)}" for o, d, b, (lo, hi) in gaps)
     verdict = ("beats the best baseline at every offset" if len(wins) == len(gaps) else
                "beats the best baseline at no offset" if not wins else
                "beats the best baseline at some offsets only")
-    seeds = max((len(cell[("SAC", o)].get("per_train_seed", ())) for o, _, _ in gaps),
+    seeds = max((len(cell[("SAC", o)].get("per_train_seed", ())) for o, *_ in gaps),
                 default=1)
     caveat = (f"SAC pools {seeds} training seeds; their spread is in the table." if seeds > 1
               else "SAC was trained once (one training seed), so its spread across training "
