@@ -53,8 +53,8 @@ def test_the_control_loop_bench_presses_every_scene_without_an_error():
 
 @pytest.mark.slow
 def test_the_dmp_fit_bench_reports_every_figure():
-    """``--quick`` (no dense baseline): every figure line is printed (about 3 minutes on a
-    loaded 2-core machine)."""
+    """``--quick`` (no dense baseline): every figure line is printed. Slow: it fits 10,000
+    basis functions several times."""
     out = run_bench("dmp_fit.py", "--quick", timeout=900).stdout
     for figure in ("fit N=10,000", "fit peak memory N=10,000", "rollout 20 s at 1 kHz"):
         assert figure in out, out
