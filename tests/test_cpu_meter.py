@@ -8,7 +8,13 @@ import time
 
 import pytest
 
-from contact_skills.runtime.executor import CpuUse, MeteredExecutor, ProcessExecutor, SerialExecutor
+from contact_skills.runtime.executor import (
+    CpuUse,
+    MeteredExecutor,
+    ProcessExecutor,
+    SerialExecutor,
+    count_reused,
+)
 
 
 def _burn(seconds: float) -> float:
@@ -53,3 +59,21 @@ def test_prediction_is_the_serial_part_plus_the_shared_jobs():
     assert use.predict(10) == 4.0  # never sooner than the longest job
     with pytest.raises(ValueError, match="at least one core"):
         use.predict(0)
+
+
+def test_reused_jobs_count_in_every_open_block_and_in_the_prediction():
+    """Jobs taken from the store: their stored seconds are work of the piece (predicted as if
+    run), not CPU time spent now; a figure that was never stored is counted as unknown."""
+    meter = MeteredExecutor(SerialExecutor())
+    with meter.measure() as outer:
+        with meter.measure() as inner:
+            count_reused(meter, [1.0, 4.0, None])
+        count_reused(meter, [2.0])
+    assert (inner.reused, inner.n_reused, inner.n_unknown, inner.longest) == (5.0, 3, 1, 4.0)
+    assert (outer.reused, outer.n_reused, outer.n_unknown) == (7.0, 4, 1)
+    assert inner.jobs == inner.n_jobs == 0 and inner.own < 0.5  # nothing ran
+    assert inner.predict(1) == pytest.approx(inner.serial + 5.0)
+    assert inner.predict(8) == pytest.approx(inner.serial + 4.0)  # the longest reused job
+    count_reused(meter, [3.0])  # no block open: counted nowhere
+    count_reused(2, [3.0])  # a worker count has nothing to count in
+    assert outer.reused == 7.0

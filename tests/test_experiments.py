@@ -97,9 +97,30 @@ def test_report_gives_each_stage_s_cpu_seconds_and_the_time_on_n_cores(tmp_path)
                cpu={"sensitivity": _cpu_summary(use), "total": _cpu_summary(use)})
     text = report.write_report(res, tmp_path).read_text()
     assert "## Where the time went" in text and "Wall time:" not in text
-    assert "| stage | wall s | CPU s | in jobs | jobs | on 1 core | on 2 cores |" in text
+    assert ("| stage | wall s | CPU s | in jobs | jobs | reused CPU s | reused jobs | on 1 core "
+            "| on 2 cores |") in text
     # 42 CPU-s, 40 of them in jobs: 2 + 40 / N, but never below 2 + the longest job (3)
-    assert "| sensitivity | 22 | 42 | 40 | 20 | 42 | 22 | 7 | 5 |" in text
+    assert "| sensitivity | 22 | 42 | 40 | 20 | 0 | 0 | 42 | 22 | 7 | 5 |" in text
+    assert "stored before their CPU-seconds were kept" not in text
+
+
+def test_the_time_table_counts_the_reused_trials_in_the_prediction(tmp_path):
+    """A resumed stage that ran 10 jobs now (20 CPU-s) and reused 30 stored ones (60 CPU-s, 2
+    of them without a figure): the prediction is that of all 40 jobs, and the table says
+    that 2 were left out."""
+    from contact_skills.experiments import _cpu_summary
+    from contact_skills.runtime.executor import CpuUse
+
+    res = _results(PAPER_ORDER, PAPER_ORDER, {100: 0.9, 1000: 0.8, 10_000: 0.5})
+    use = CpuUse(own=4.0, jobs=20.0, elsewhere=20.0, longest=3.0, n_jobs=10, reused=60.0,
+                 n_reused=30, n_unknown=2)
+    res.update(workers=2, timings={"sensitivity": 22.0, "total": 30.0},
+               cpu={"sensitivity": _cpu_summary(use), "total": _cpu_summary(use)})
+    text = report.write_report(res, tmp_path).read_text()
+    # serial 4 CPU-s; 80 CPU-s of jobs: 4 + 80 / N, never below 4 + 3
+    assert "| sensitivity | 22 | 24 | 20 | 10 | 60 | 30 (2 without) | 84 | 44 | 14 | 7 |" in text
+    assert ("2 reused trials were stored before their CPU-seconds were kept"
+            in " ".join(text.split()))
 
 
 def _search(label, successes):

@@ -50,10 +50,13 @@ def _conditions(dmp_id: int) -> list[Condition]:
 
 
 def _episodes(store: Store, summary: dict) -> list[dict]:
-    """Every stored field of the summary's episodes but the id and the time it was stored."""
+    """Every stored field of the summary's episodes but the id, the time it was stored and the
+    CPU-seconds the trial took (a measurement of the machine, not of the trial; checked > 0)."""
     out = []
     for i in summary["episode_ids"]:
         ep = store.get_episode(i).__dict__
+        ep["metadata"] = dict(ep["metadata"])
+        assert ep["metadata"].pop("cpu_seconds") > 0
         arrays = {k: v.tobytes() for k, v in ep.pop("arrays").items()}
         out.append({**{k: v for k, v in ep.items() if k not in ("id", "created")},
                     "arrays": arrays})
@@ -92,9 +95,16 @@ def test_a_batch_of_conditions_is_the_serial_run(tmp_path):
     assert use.n_jobs == 6 and use.elsewhere == pytest.approx(use.jobs)
     assert use.jobs >= 0.5 * 3 * warm.jobs and use.total >= use.jobs
     assert use.total <= wall * (os.cpu_count() or 1) * 1.1 + 0.1
-    # run again: everything reused, nothing run
-    again = run_conditions(batch, conds, SETTINGS, workers=SerialExecutor())
+    # run again: everything reused, nothing run, and the stored CPU-seconds of the reused
+    # trials counted (each trial's own, inside the job's time measured the first time)
+    reuse = MeteredExecutor(SerialExecutor())
+    with reuse.measure() as reused:
+        again = run_conditions(batch, conds, SETTINGS, workers=reuse)
     assert [r["ran"] for r in again] == [0] * 4
+    assert reused.n_jobs == 0 and (reused.n_reused, reused.n_unknown) == (6, 0)
+    stored = sum(batch.get_episode(i, with_arrays=False).metadata["cpu_seconds"]
+                 for r in together[:2] + together[3:] for i in r["episode_ids"])
+    assert reused.reused == pytest.approx(stored) and 0.8 * use.jobs <= stored <= use.jobs
     assert [r["episode_ids"] for r in again] == [r["episode_ids"] for r in together]
     # each trial's success, in trial order, is its stored episode's (the report pairs them)
     assert [r["trial_successes"] for r in again] == [

@@ -133,8 +133,10 @@ def evaluate(task: Task | str, dmp: ContactDMP, source: StiffnessSource, trials:
     -------
     dict
         JSON-ready: ``label``, ``seed``, ``trials`` (indices), ``n``, ``successes``,
-        ``success_rate`` and ``failures`` (each :attr:`TrialResult.failure` kind with its count,
-        most frequent first).
+        ``success_rate``, ``failures`` (each :attr:`TrialResult.failure` kind with its count,
+        most frequent first) and ``cpu_seconds`` (each trial's
+        :attr:`~contact_skills.runtime.trials.TrialResult.cpu_seconds`, by trial: a saved
+        search's cost is still known when a resumed run reuses it).
     """
     options.setdefault("keep_records", False)
     results = run_trials(get_task(task), dmp, source, trials, seed=seed, workers=workers,
@@ -148,7 +150,8 @@ def _counts(label: str, seed: int, results: Sequence[TrialResult]) -> dict[str, 
     failures = Counter(r.failure for r in results if not r.success)
     return {"label": label, "seed": int(seed), "trials": [r.trial for r in results],
             "n": n, "successes": int(k), "success_rate": k / n if n else float("nan"),
-            "failures": dict(failures.most_common())}
+            "failures": dict(failures.most_common()),
+            "cpu_seconds": [r.cpu_seconds for r in results]}
 
 
 def _search(task: Task, dmp: ContactDMP, candidates: Sequence[StiffnessSource],

@@ -450,6 +450,7 @@ def run_conditions(store: Store, conds: list[Condition], settings: Settings, *,
     was in the batch.
     """
     from contact_skills.persistence import store_result
+    from contact_skills.runtime.executor import count_reused
     from contact_skills.runtime.trials import TrialSet, run_trial_sets
 
     n, seed = settings.trials, settings.seed
@@ -461,6 +462,8 @@ def run_conditions(store: Store, conds: list[Condition], settings: Settings, *,
         if key in ran:
             continue
         have = _episodes(store, cond, seed, n)
+        # what an earlier run spent on the trials reused here counts in this stage's CPU-seconds
+        count_reused(workers, [r["metadata"].get("cpu_seconds") for r in have.values()])
         missing = [i for i in range(n) if i not in have]
         ran[key] = len(missing)
         label = _trials_label(cond, seed)
@@ -986,6 +989,7 @@ def _baseline_search(store: Store, dmps: dict[str, Any], settings: Settings, tas
     otherwise redo them)."""
     from contact_skills import baselines
     from contact_skills.persistence import write_text
+    from contact_skills.runtime.executor import count_reused
 
     dmp_id = dmps[task]["dmps"][str(n_basis)]["dmp_id"]
     key = json.dumps({"task": task, "kind": kind, "dmp_id": dmp_id, "seed": settings.seed,
@@ -993,6 +997,8 @@ def _baseline_search(store: Store, dmps: dict[str, Any], settings: Settings, tas
                       "wrench_cutoff": settings.wrench_cutoff}, sort_keys=True)
     saved = json.loads(cache.read_text()) if cache.exists() else {}
     if key in saved:
+        count_reused(workers, [f for cell in saved[key]["cells"]
+                               for f in cell.get("cpu_seconds", [None] * cell["n"])])
         return saved[key]
     search = baselines.grid_constant if kind == "constant" else baselines.grid_schedule
     grid = (baselines.CONSTANT_GRIDS if kind == "constant" else baselines.SCHEDULE_GRIDS)[task]
@@ -1284,22 +1290,24 @@ PREDICT_CORES = (1, 2, 8, 32)
 
 def _cpu_summary(use: CpuUse, beside: float = 0.0) -> dict[str, float]:
     """A stage's CPU-seconds as the report gives them: in all (this process and the workers),
-    in executor jobs (what more cores share), the longest job, and the predicted wall seconds
-    on each of :data:`PREDICT_CORES` cores. ``beside``: the CPU-seconds of a serial process
+    in executor jobs (what more cores share), the longest job, the stored CPU-seconds of the
+    trials reused from the store (and how many had none stored), and the predicted wall seconds
+    of the stage from scratch on each of :data:`PREDICT_CORES` cores. ``beside``: the CPU-seconds of a serial process
     that ran beside it (:class:`BackgroundTraining`), counted as one more job."""
     if beside:
         use = replace(use, jobs=use.jobs + beside, elsewhere=use.elsewhere + beside,
                       longest=max(use.longest, beside), n_jobs=use.n_jobs + 1)
     return {"cpu_seconds": use.total, "job_seconds": use.jobs, "serial_seconds": use.serial,
-            "longest_job": use.longest, "jobs": use.n_jobs,
+            "longest_job": use.longest, "jobs": use.n_jobs, "reused_seconds": use.reused,
+            "reused_jobs": use.n_reused, "unknown_jobs": use.n_unknown,
             "predicted": {str(n): use.predict(n) for n in PREDICT_CORES}}
 
 
 def _background_cpu(seconds: float) -> dict[str, float]:
     """The report's CPU entry of :class:`BackgroundTraining`: serial, whatever the cores."""
     return {"cpu_seconds": seconds, "job_seconds": 0.0, "serial_seconds": seconds,
-            "longest_job": seconds, "jobs": 0,
-            "predicted": {str(n): seconds for n in PREDICT_CORES}}
+            "longest_job": seconds, "jobs": 0, "reused_seconds": 0.0, "reused_jobs": 0,
+            "unknown_jobs": 0, "predicted": {str(n): seconds for n in PREDICT_CORES}}
 
 
 def _json_default(o: Any) -> Any:

@@ -195,6 +195,8 @@ def store_result(store: Store, result: TrialResult, *, dmp_id: int, task: str | 
                 "source": source}
     if schedule is not None:
         metadata["schedule"] = dict(schedule)
+    if result.cpu_seconds is not None:  # what the trial cost, for a run that reuses it
+        metadata["cpu_seconds"] = float(result.cpu_seconds)
     regeneration = None if options is None else _regeneration(task, options, off)
     arrays, digest, n_cycles = None, None, None
     if result.record is not None:

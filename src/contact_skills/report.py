@@ -477,22 +477,38 @@ def _timings(results: Mapping[str, Any]) -> str:
     if not cpu:
         return "*Not measured.*"
     cores = list(next(iter(cpu.values()))["predicted"])
-    lines = ["| stage | wall s | CPU s | in jobs | jobs | "
+    lines = ["| stage | wall s | CPU s | in jobs | jobs | reused CPU s | reused jobs | "
              + " | ".join(f"on {n} core{'s' * (n != '1')}" for n in cores) + " |",
-             "| --- " * (5 + len(cores)) + "|"]
+             "| --- " * (7 + len(cores)) + "|"]
+    unknown = 0
     for name, c in cpu.items():
+        if name != "total":
+            unknown += c.get("unknown_jobs", 0)
         lines.append(f"| {name} | {wall.get(name, float('nan')):.0f} | {c['cpu_seconds']:.0f} | "
-                     f"{c['job_seconds']:.0f} | {c['jobs']} | "
+                     f"{c['job_seconds']:.0f} | {c['jobs']} | {c.get('reused_seconds', 0):.0f} | "
+                     f"{_reused_jobs(c)} | "
                      + " | ".join(f"{c['predicted'][n]:.0f}" for n in cores) + " |")
+    gap = ("" if not unknown else
+           f" {unknown} reused trials were stored before their CPU-seconds were kept: the "
+           "predictions leave them out and are short by their cost.")
     return ("Wall seconds of this run with its executor "
             f"({results.get('workers', 1)} worker(s)), the CPU-seconds each stage spent (this "
             "process and the jobs' own CPU time in the workers), the part spent in executor jobs "
-            "(trials, demonstrations: what more cores share), and the wall seconds predicted on N "
-            "cores: the rest serial, the jobs shared out evenly but no sooner than the longest "
-            "(workers' start-up and waits between dependent batches are left out, so these are "
-            "lower estimates). The SAC training runs in a process of its own beside the stages "
-            "from the DMPs to the SAC stage: serial on any number of cores; the total counts it "
-            "as one more job.\n\n" + "\n".join(lines))
+            "(trials, demonstrations: what more cores share), the CPU-seconds stored with the "
+            "trials this run took from the store instead of running them (an earlier "
+            "invocation ran them), and the wall seconds predicted for the stage from scratch on "
+            "N cores: the rest serial, the jobs run now and the reused ones shared out evenly "
+            "but no sooner than the longest (workers' start-up and waits between dependent "
+            "batches are left out, so these are lower estimates). The SAC training runs in a "
+            "process of its own beside the stages from the DMPs to the SAC stage: serial on any "
+            "number of cores; the total counts it as one more job; a training reused from the "
+            "store is not counted." + gap + "\n\n" + "\n".join(lines))
+
+
+def _reused_jobs(c: Mapping[str, Any]) -> str:
+    """A time-table cell: the reused jobs, with how many of them had no stored CPU-seconds."""
+    n, unknown = c.get("reused_jobs", 0), c.get("unknown_jobs", 0)
+    return f"{n} ({unknown} without)" if unknown else str(n)
 
 
 def _masses(results: Mapping[str, Any]) -> str:

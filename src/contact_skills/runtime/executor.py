@@ -17,7 +17,10 @@ at the end of a ``with`` block.
 CPU-seconds: :class:`MeteredExecutor` wraps any executor and counts the CPU time its jobs take in
 the processes that run them (each job reports its own ``time.process_time()`` delta), so that a
 caller can add it to its own and predict the time of the same work on ``N`` cores
-(:class:`CpuUse`). The wall time of a run on this machine says little about a cluster's.
+(:class:`CpuUse`). The wall time of a run on this machine says little about a cluster's. Work a
+resumed run takes from the store instead of running it (trials an earlier invocation ran) is
+counted apart, from the CPU-seconds stored with it (:func:`count_reused`), so that the prediction
+is that of the whole piece, not of what this invocation happened to redo.
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ from dataclasses import dataclass
 from typing import Generic, TypeVar
 
 __all__ = ["ENGINES", "CpuUse", "Executor", "MeteredExecutor", "ProcessExecutor",
-           "SerialExecutor", "executor_for", "make_executor"]
+           "SerialExecutor", "count_reused", "executor_for", "make_executor"]
 
 ENGINES = ("processes", "ray")
 """The names :func:`make_executor` knows: local worker processes, or Ray tasks."""
@@ -112,6 +115,14 @@ class ProcessExecutor(Executor):
                 f.cancel()
 
 
+def count_reused(executor: int | Executor, figures: Iterable[float | None]) -> None:
+    """Tell ``executor``, if it is a :class:`MeteredExecutor`, of jobs whose results a caller took
+    from the store instead of running them, with their stored CPU-seconds (``None``: not stored);
+    any other executor (or a worker count) has nothing to count them in."""
+    if isinstance(executor, MeteredExecutor):
+        executor.count_reused(figures)
+
+
 @contextlib.contextmanager
 def executor_for(workers: int | Executor = 1) -> Iterator[Executor]:
     """:func:`make_executor` of ``workers`` for a ``with`` block, closed at its end only if it
@@ -183,6 +194,14 @@ class CpuUse:
         The longest job's CPU time: no number of cores finishes the piece sooner.
     n_jobs
         How many jobs ran.
+    reused
+        The stored CPU-seconds of jobs whose results were taken from the store instead of run
+        (an earlier invocation ran them): not spent now, but part of the piece's work.
+    n_reused
+        How many jobs were reused.
+    n_unknown
+        How many of those had no stored CPU-seconds (stored before they were kept): ``reused``
+        and the prediction leave them out, so with any the prediction is short.
     """
 
     own: float = 0.0
@@ -190,6 +209,9 @@ class CpuUse:
     elsewhere: float = 0.0
     longest: float = 0.0
     n_jobs: int = 0
+    reused: float = 0.0
+    n_reused: int = 0
+    n_unknown: int = 0
 
     @property
     def total(self) -> float:
@@ -202,12 +224,13 @@ class CpuUse:
         return max(0.0, self.total - self.jobs)
 
     def predict(self, cores: int) -> float:
-        """Wall seconds of the piece on ``cores`` cores, by Amdahl's rule: the serial part plus the
-        jobs shared out evenly, but no less than the longest job. It ignores the start-up of the
-        workers and waits between dependent batches, so it is a lower estimate."""
+        """Wall seconds of the piece on ``cores`` cores, run from scratch, by Amdahl's rule: the
+        serial part plus the jobs (those run now and the ``reused`` ones) shared out evenly, but
+        no less than the longest job. It ignores the start-up of the workers, waits between
+        dependent batches and the storing of reused results, so it is a lower estimate."""
         if cores < 1:
             raise ValueError(f"need at least one core, got {cores}")
-        return self.serial + max(self.jobs / cores, self.longest)
+        return self.serial + max((self.jobs + self.reused) / cores, self.longest)
 
 
 class MeteredExecutor(Executor):
@@ -227,6 +250,17 @@ class MeteredExecutor(Executor):
                 use.longest = max(use.longest, seconds)
                 use.n_jobs += 1
             yield value
+
+    def count_reused(self, figures: Iterable[float | None]) -> None:
+        """Add jobs reused from the store, one stored CPU-seconds figure each (``None``: not
+        stored), to every open :meth:`measure` block."""
+        figures = list(figures)
+        known = [float(f) for f in figures if f is not None]
+        for use in self._open:
+            use.reused += sum(known)
+            use.longest = max([use.longest, *known])
+            use.n_reused += len(figures)
+            use.n_unknown += len(figures) - len(known)
 
     @contextlib.contextmanager
     def measure(self) -> Iterator[CpuUse]:

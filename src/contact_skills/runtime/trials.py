@@ -15,8 +15,9 @@ where the trials run.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -50,7 +51,9 @@ class TrialResult:
     """One trial: its index and seed, the outcome, the task's verdict and the record.
 
     ``info`` holds the task's measurements (:attr:`Judgement.measurements`), ``verdict`` the
-    task's reason for a failed task (:attr:`Judgement.reason`).
+    task's reason for a failed task (:attr:`Judgement.reason`), ``cpu_seconds`` the CPU time
+    :func:`run_trial` took in the process that ran it (stored with the episode, so that a run
+    that reuses the trial can still count its cost; ``None`` when not measured).
     """
 
     trial: int
@@ -61,6 +64,7 @@ class TrialResult:
     info: dict[str, Any]
     verdict: str | None = None
     record: EpisodeRecord | None = field(default=None, repr=False)
+    cpu_seconds: float | None = None
 
     @property
     def failure(self) -> str | None:
@@ -145,10 +149,12 @@ def start_trial(task: Task, dmp: ContactDMP, K0: ArrayLike, *, seed: int, trial:
 def run_trial(task: Task, dmp: ContactDMP, source: StiffnessSource, *, seed: int, trial: int,
               keep_record: bool = True, **options: Any) -> TrialResult:
     """Execute ``dmp`` once on trial ``(seed, trial)`` of ``task`` under ``source``
-    (:func:`start_trial` with ``options``, run to the end, judged by the task)."""
+    (:func:`start_trial` with ``options``, run to the end, judged by the task), with the CPU
+    time it took (:attr:`TrialResult.cpu_seconds`)."""
+    t0 = time.process_time()
     t = start_trial(task, dmp, source.initial(task), seed=seed, trial=trial, **options)
     t.execution.run_with(source)
-    return t.result(keep_record)
+    return replace(t.result(keep_record), cpu_seconds=time.process_time() - t0)
 
 
 def compile_kernels(tasks: Iterable[Task]) -> None:
