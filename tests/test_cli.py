@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 import subprocess
 import sys
@@ -514,3 +515,70 @@ def test_reproduce_refuses_sac_seeds_before_it_starts(db, seeds, words):
     option, and nothing run."""
     fail("reproduce", "--paper", "--sac-seeds", seeds, "--db", db, words=words)
     assert not db.exists()
+
+
+def _free_space_dmp(db: Path) -> int:
+    """A 20-basis DMP of a 1 s free-space move from the peg's start pose, stored in ``db``:
+    trials of a fraction of a second (as in test_run_conditions)."""
+    from contact_skills.dmp import ContactDMP
+    from contact_skills.tasks import peg_in_hole as P
+
+    t = np.arange(1001) * 1e-3
+    p0, q0 = P.PegInHole().start_pose()
+    p = np.tile(p0, (len(t), 1))
+    p[:, 0] += 0.01 * t
+    demo = Demonstration(t, p, np.tile(q0, (len(t), 1)), np.zeros((len(t), 6)), task=P.NAME)
+    with Store(db) as s:
+        return s.add_dmp(ContactDMP.fit(demo, 20), s.add_demonstration(demo))
+
+
+def test_ctrl_c_during_a_simulated_execute_says_what_was_stored(db, monkeypatch):
+    """Ctrl-C after the second of five trials: one line with the episodes kept, exit 130 (not
+    typer's silent 130), and those episodes are in the store."""
+    import contact_skills.runtime as runtime
+
+    dmp_id = _free_space_dmp(db)
+    real = runtime.run_trials
+
+    def interrupted_after_two(*args, on_result, **kw):
+        done = []
+
+        def on(r):
+            on_result(r)
+            done.append(r)
+            if len(done) == 2:
+                raise KeyboardInterrupt
+
+        return real(*args, on_result=on, **kw)
+
+    monkeypatch.setattr(runtime, "run_trials", interrupted_after_two)
+    result = run("execute", "--dmp", dmp_id, "--stiffness", "600,13", "--trials", "5",
+                 "--workers", "1", "--db", db, ok=False)
+    assert result.exit_code == 130 and result.stdout == ""
+    assert result.stderr == f"error: interrupted (Ctrl-C): 2 of 5 episode(s) stored in {db}\n"
+    assert counts(db)["episodes"] == 2
+
+
+@pytest.mark.parametrize("command, target, words", [
+    (["reproduce", "--quick", "--out", "OUT"], "contact_skills.experiments.reproduce",
+     "the same command resumes from them"),
+    (["train", "--task", "adhesive-strip", "--steps", "10"], "contact_skills.rl.train.train",
+     "'contact-skills train --resume RUN' continues one"),
+    (["train", "--task", "adhesive-strip", "--steps", "10", "--seeds", "1,2", "--workers", "1"],
+     "contact_skills.rl.train.train_seeds", "'contact-skills train --resume RUN' continues one"),
+])
+def test_ctrl_c_during_a_long_simulated_command_says_how_to_go_on(db, tmp_path, monkeypatch,
+                                                                 command, target, words):
+    module, name = target.rsplit(".", 1)
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(importlib.import_module(module), name, interrupted)
+    args = [str(tmp_path / "out") if a == "OUT" else a for a in command]
+    if command[0] == "train":
+        args += ["--run-dir", str(tmp_path / "runs")]
+    result = run(*args, "--db", db, ok=False)
+    assert result.exit_code == 130 and result.stdout == ""
+    assert result.stderr.startswith("error: interrupted (Ctrl-C): ") and words in result.stderr
+    assert result.stderr.count("\n") == 1

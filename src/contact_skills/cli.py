@@ -16,6 +16,7 @@ import math
 import os
 import sys
 import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
@@ -711,7 +712,10 @@ def _execute(store: Store, dmp_id: int, task, source, n: int, offset: list[float
     K0 = [float(k) for k in source.initial(task)]
     ids: dict[int, int] = {}
     t0 = time.perf_counter()
-    with _progress(quiet) as progress:
+    def kept() -> str:
+        return f"{len(ids)} of {n} episode(s) stored in {store.path}"
+
+    with _ctrl_c(kept), _progress(quiet) as progress:
         job = progress.add_task(f"{task.name} trials", total=n)
 
         def on_result(r) -> None:
@@ -783,6 +787,22 @@ def _execute_on_robot(dmp_id: int, stiffness: str | None, policy: int | None, n:
     _emit(as_json, out, lambda c: c.print(
         f"{n} episode(s) of DMP {dmp_id} on {robot_text}: {dict(outcomes)}; episodes "
         f"{episodes} in {db}", markup=False, highlight=False))
+
+
+@contextlib.contextmanager
+def _ctrl_c(what: str | Callable[[], str]) -> Iterator[None]:
+    """Ctrl-C during a long simulated command: one line saying what was kept and how to go on
+    (``what``, or what it returns at that moment), and exit 130 (the shell's code for SIGINT),
+    instead of typer's silent exit 130."""
+    try:
+        yield
+    except KeyboardInterrupt:
+        _error(f"interrupted (Ctrl-C): {what() if callable(what) else what}")
+        raise typer.Exit(130) from None
+
+
+_RESUME_TRAINING = ("each training run keeps its last checkpoint; 'contact-skills list' shows "
+                    "the runs and 'contact-skills train --resume RUN' continues one")
 
 
 def _interrupted(what: str) -> None:
@@ -883,7 +903,7 @@ def train(
         else:
             store.get_training_run(resume)
             folder = run_dir
-        with _progress(as_json) as progress:
+        with _ctrl_c(_RESUME_TRAINING), _progress(as_json) as progress:
             job = progress.add_task(f"SAC on {task}", total=steps)
 
             def on_progress(info: dict[str, Any]) -> None:
@@ -1023,7 +1043,7 @@ def _train_seeds(task: str, dmp: int | None, steps: int, seeds: list[int], envs:
             store.dmp_info(dmp)  # unknown id: one line, before any work
     root = run_dir or Path("runs") / f"{task}-{int(time.time())}"
     t0 = time.perf_counter()
-    with engine, _progress(as_json) as progress:
+    with _ctrl_c(_RESUME_TRAINING), engine, _progress(as_json) as progress:
         job = progress.add_task(f"SAC on {task}, {len(seeds)} seeds (runs)", total=len(seeds))
         runs = train_seeds(task, dmp, seeds, root, db=db, workers=engine,
                            on_run=lambda info: progress.advance(job), steps=steps, envs=envs,
@@ -1209,7 +1229,9 @@ def reproduce(
         raise typer.BadParameter(str(e), param_hint="'--sac-seeds'") from None
     engine = _executor(executor, workers, ray_address)
     t0 = time.perf_counter()
-    with engine, _progress(as_json) as progress:
+    kept = (f"every finished trial, stage and training checkpoint is kept in {db}; the same "
+            "command resumes from them")
+    with _ctrl_c(kept), engine, _progress(as_json) as progress:
         report = run_all(db, out, settings=settings, workers=workers, executor=engine,
                          progress=_StageBars(progress, quiet=as_json))
     result = {"report": str(report), "quick": quick, "paper": paper,
