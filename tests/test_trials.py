@@ -193,3 +193,39 @@ def test_a_process_executor_keeps_its_workers_until_closed():
     third = set(ex.imap_unordered(_pid, range(6)))
     ex.close()
     assert not third & first
+
+
+def _note_pid_and_sleep(job: tuple[str, float]) -> float:
+    """Write this process's pid into the folder ``job[0]``, then sleep ``job[1]`` s."""
+    import os
+    import time
+    from pathlib import Path
+
+    folder, seconds = job
+    (Path(folder) / str(os.getpid())).touch()
+    time.sleep(seconds)
+    return seconds
+
+
+def test_a_caller_that_stops_early_leaves_no_job_running(tmp_path):
+    """Ctrl-C (or an error) in the caller while long jobs run: the workers end with their jobs
+    unfinished, not after them and after the queued jobs behind them (a worker that gets its
+    own SIGINT would take the next job); the next call starts new workers."""
+    import os
+    import time
+
+    ex = ProcessExecutor(2)
+    results = ex.imap_unordered(_note_pid_and_sleep, [(str(tmp_path), 0.0)]
+                                + [(str(tmp_path), 600.0)] * 4)
+    assert next(results) == 0.0
+    deadline = time.monotonic() + 120
+    while len(list(tmp_path.iterdir())) < 2:  # until both workers are in a 600 s job
+        assert time.monotonic() < deadline, "the workers did not start"
+        time.sleep(0.01)
+    results.close()  # what an exception in the caller's loop does to the generator
+    workers = {int(p.name) for p in tmp_path.iterdir()}
+    for pid in workers:
+        with pytest.raises(ProcessLookupError):  # ended and reaped
+            os.kill(pid, 0)
+    assert not set(ex.imap_unordered(_pid, range(4))) & workers  # new ones
+    ex.close()

@@ -110,9 +110,23 @@ class ProcessExecutor(Executor):
         try:
             for f in as_completed(futures):
                 yield f.result()
-        finally:  # an error or an interruption: drop what has not started
+        finally:  # an error, an interruption or a caller that stopped early: leave nothing running
             for f in futures:
-                f.cancel()
+                f.cancel()  # what has not started
+            if not all(f.done() for f in futures):
+                self._end_workers()
+
+    def _end_workers(self) -> None:
+        """End the workers at once, their running jobs unfinished (as Ray's forced cancel does),
+        so that Ctrl-C does not wait for the trials in flight and the queued ones behind them: a
+        worker that gets its own SIGINT only ends its current job, then takes the next. The next
+        call starts a new pool. (Python 3.14's ``terminate_workers``, which 3.11 lacks.)"""
+        pool, self._pool = self._pool, None
+        if pool is None:
+            return
+        for process in list((getattr(pool, "_processes", None) or {}).values()):
+            process.terminate()
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def count_reused(executor: int | Executor, figures: Iterable[float | None]) -> None:
