@@ -229,3 +229,44 @@ def test_a_caller_that_stops_early_leaves_no_job_running(tmp_path):
             os.kill(pid, 0)
     assert not set(ex.imap_unordered(_pid, range(4))) & workers  # new ones
     ex.close()
+
+
+def _sleep_then_pid(seconds: float) -> int:
+    import os
+    import time
+
+    time.sleep(seconds)
+    return os.getpid()
+
+
+def test_ctrl_c_interrupts_a_worker_s_job_but_not_an_idle_worker():
+    """Ctrl-C reaches every process of the group: an idle worker ignores it (no traceback,
+    still there for the next job); a job running in a worker is interrupted, and the caller
+    gets the KeyboardInterrupt."""
+    import os
+    import signal
+    import threading
+
+    ex = ProcessExecutor(2)
+    workers = set(ex.imap_unordered(_sleep_then_pid, [0.2, 0.2]))
+    for pid in workers:
+        os.kill(pid, signal.SIGINT)
+    assert set(ex.imap_unordered(_sleep_then_pid, [0.2, 0.2])) <= workers  # they survived
+    results = ex.imap_unordered(_sleep_then_pid, [600.0, 600.0])
+    stop = threading.Event()
+
+    def keep_pressing() -> None:  # until the jobs run: a press before that is ignored
+        while not stop.wait(0.5):
+            for pid in workers:
+                try:
+                    os.kill(pid, signal.SIGINT)
+                except ProcessLookupError:  # already ended
+                    pass
+
+    threading.Thread(target=keep_pressing, daemon=True).start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            next(results)
+    finally:
+        stop.set()
+        ex.close()

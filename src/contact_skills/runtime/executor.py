@@ -28,6 +28,7 @@ from __future__ import annotations
 import abc
 import contextlib
 import os
+import signal
 import socket
 import sys
 import time
@@ -105,8 +106,9 @@ class ProcessExecutor(Executor):
             return
         if self._pool is None:
             ctx = mp.get_context(self.start_method())
-            self._pool = _Pool(max_workers=self.workers, mp_context=ctx)
-        futures = [self._pool.submit(fn, job) for job in jobs]
+            self._pool = _Pool(max_workers=self.workers, mp_context=ctx,
+                               initializer=_ignore_sigint)
+        futures = [self._pool.submit(_Interruptible(fn), job) for job in jobs]
         try:
             for f in as_completed(futures):
                 yield f.result()
@@ -135,6 +137,27 @@ def count_reused(executor: int | Executor, figures: Iterable[float | None]) -> N
     any other executor (or a worker count) has nothing to count them in."""
     if isinstance(executor, MeteredExecutor):
         executor.count_reused(figures)
+
+
+def _ignore_sigint() -> None:
+    """A pool worker's start: Ctrl-C reaches the whole process group, and an idle worker has
+    nothing to stop (its traceback would only clutter the terminal); the parent ends it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@dataclass(frozen=True)
+class _Interruptible(Generic[J, R]):
+    """``fn`` run in a pool worker with Ctrl-C raising ``KeyboardInterrupt`` while it runs (a
+    training job marks its run interrupted), ignored again after."""
+
+    fn: Callable[[J], R]
+
+    def __call__(self, job: J) -> R:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        try:
+            return self.fn(job)
+        finally:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 @contextlib.contextmanager
