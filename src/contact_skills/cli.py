@@ -712,6 +712,7 @@ def _execute(store: Store, dmp_id: int, task, source, n: int, offset: list[float
     K0 = [float(k) for k in source.initial(task)]
     ids: dict[int, int] = {}
     t0 = time.perf_counter()
+
     def kept() -> str:
         return f"{len(ids)} of {n} episode(s) stored in {store.path}"
 

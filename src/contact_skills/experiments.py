@@ -1292,8 +1292,9 @@ def _cpu_summary(use: CpuUse, beside: float = 0.0) -> dict[str, float]:
     """A stage's CPU-seconds as the report gives them: in all (this process and the workers),
     in executor jobs (what more cores share), the longest job, the stored CPU-seconds of the
     trials reused from the store (and how many had none stored), and the predicted wall seconds
-    of the stage from scratch on each of :data:`PREDICT_CORES` cores. ``beside``: the CPU-seconds of a serial process
-    that ran beside it (:class:`BackgroundTraining`), counted as one more job."""
+    of the stage from scratch on each of :data:`PREDICT_CORES` cores. ``beside``: the
+    CPU-seconds of a serial process that ran beside it (:class:`BackgroundTraining`), counted as
+    one more job."""
     if beside:
         use = replace(use, jobs=use.jobs + beside, elsewhere=use.elsewhere + beside,
                       longest=max(use.longest, beside), n_jobs=use.n_jobs + 1)

@@ -228,7 +228,8 @@ class CpuUse:
     elsewhere
         CPU time of the jobs that ran in other processes (workers, Ray nodes).
     longest
-        The longest job's CPU time: no number of cores finishes the piece sooner.
+        The longest job's CPU time (of those run and those reused): no number of cores
+        finishes the piece sooner.
     n_jobs
         How many jobs ran.
     reused
