@@ -582,3 +582,23 @@ def test_ctrl_c_during_a_long_simulated_command_says_how_to_go_on(db, tmp_path, 
     assert result.exit_code == 130 and result.stdout == ""
     assert result.stderr.startswith("error: interrupted (Ctrl-C): ") and words in result.stderr
     assert result.stderr.count("\n") == 1
+
+
+@pytest.mark.parametrize("flags, peg", [(["--paper"], False), (["--paper", "--sac-peg"], True),
+                                        ([], True), (["--no-sac-peg"], False),
+                                        (["--quick", "--sac-peg"], True)])
+def test_reproduce_s_sac_peg_flag_sets_the_peg_training(db, tmp_path, monkeypatch, flags, peg):
+    """--sac-peg / --no-sac-peg override the mode's choice (full mode trains SAC on the peg,
+    paper and quick mode do not); the settings reach the run."""
+    import contact_skills.experiments as experiments
+
+    seen = {}
+
+    def capture(db_path, out, *, settings, **kw):
+        seen["settings"] = settings
+        return out / "report.md"
+
+    monkeypatch.setattr(experiments, "reproduce", capture)
+    run("reproduce", *flags, "--out", tmp_path / "out", "--db", db)
+    assert seen["settings"].sac_peg is peg
+    assert seen["settings"].paper is ("--paper" in flags)

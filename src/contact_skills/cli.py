@@ -1205,6 +1205,10 @@ def reproduce(
     sac_seeds: Annotated[str | None, typer.Option(
         "--sac-seeds", help="SAC's training seeds, one run each, e.g. '1,11,21' (default: 1 "
         "in quick and paper mode, 1,11,21 in full mode); every SAC row pools them.")] = None,
+    sac_peg: Annotated[bool | None, typer.Option(
+        "--sac-peg/--no-sac-peg", help="Also train SAC on peg-in-hole (each of --sac-seeds) and "
+        "run it at the peg's offsets beside the peg's baselines (default: in full mode "
+        "only).")] = None,
     workers: Annotated[int, typer.Option("--workers", min=1, help="Worker processes.")] = 2,
     executor: Engine = "processes",
     ray_address: RayAddress = None,
@@ -1221,8 +1225,10 @@ def reproduce(
 
     if quick and paper:
         raise typer.BadParameter("choose one of --quick and --paper", param_hint="'--paper'")
-    overrides = {} if sac_seeds is None else {
+    overrides: dict[str, Any] = {} if sac_seeds is None else {
         "sac_seeds": tuple(_parse_seeds(sac_seeds, "'--sac-seeds'"))}
+    if sac_peg is not None:
+        overrides["sac_peg"] = sac_peg
     settings = Settings.of_mode(quick, paper, **overrides)
     try:
         settings.check_sac_seeds()
