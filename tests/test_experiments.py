@@ -76,12 +76,17 @@ def test_report_from_synthetic_results(tmp_path):
     assert "Picked: **1,000**" in text and "terminated: Fz" in text
 
 
-@pytest.mark.parametrize("seeds, words", [((1,), "nothing beyond, one SAC training"),
-                                          ((1, 11, 21), "nothing beyond, except SAC's 3 "
-                                                        "training seeds (the paper trained once)")])
-def test_the_report_says_how_many_sac_trainings_paper_mode_ran(tmp_path, seeds, words):
+@pytest.mark.parametrize("seeds, peg, words", [
+    ((1,), False, "nothing beyond, one SAC training"),
+    ((1, 11, 21), False, "nothing beyond, except SAC's 3 training seeds (the paper trained "
+                         "once)"),
+    ((1,), True, "nothing beyond, except SAC on peg-in-hole"),
+    ((1, 11), True, "nothing beyond, except SAC's 2 training seeds (the paper trained once) "
+                    "and SAC on peg-in-hole")])
+def test_the_report_says_how_many_sac_trainings_paper_mode_ran(tmp_path, seeds, peg, words):
     res = _results(PAPER_ORDER, PAPER_ORDER, {100: 0.9, 1000: 0.8, 10_000: 0.5})
-    res["settings"] = {**Settings.paper_mode(sac_seeds=seeds).__dict__, "trials": 10}
+    res["settings"] = {**Settings.paper_mode(sac_seeds=seeds, sac_peg=peg).__dict__,
+                       "trials": 10}
     text = " ".join(report.write_report(res, tmp_path).read_text().split())
     assert "the paper's counts (one demonstration, 100 trials per condition) and " + words in text
 

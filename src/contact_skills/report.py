@@ -432,11 +432,13 @@ def _checks(results: Mapping[str, Any]) -> str:
 
 def _settings(results: Mapping[str, Any]) -> str:
     s = results["settings"]
+    beyond = [f"SAC's {len(s['sac_seeds'])} training seeds (the paper trained once)"
+              ] if len(s["sac_seeds"]) > 1 else []
+    beyond += ["SAC on peg-in-hole"] if s.get("sac_peg") else []
     mode = ("**quick mode**: smaller counts than the paper's (its 100 trials per condition and "
             "40,000 SAC steps); rates carry wide intervals" if s["quick"]
             else "the paper's counts (one demonstration, 100 trials per condition) and nothing "
-            "beyond" + (f", except SAC's {len(s['sac_seeds'])} training seeds (the paper trained "
-                        "once)" if len(s["sac_seeds"]) > 1 else ", one SAC training")
+            "beyond" + (", except " + " and ".join(beyond) if beyond else ", one SAC training")
             if s.get("paper")
             else "full mode: the paper's counts per demonstration and training seed, over "
             "several of each")
