@@ -502,6 +502,11 @@ def test_train_rejects_an_unknown_reward_scale_before_any_work(db):
     assert not db.exists()
 
 
+def test_train_rejects_an_unknown_completion_before_any_work(db):
+    fail("train", "--completion", "judge", "--db", db, words=("--completion", "paper, task"))
+    assert not db.exists()
+
+
 def test_reproduce_takes_one_mode(db):
     fail("reproduce", "--quick", "--paper", "--db", db, words=("--quick", "--paper"))
     assert not db.exists()

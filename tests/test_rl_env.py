@@ -142,6 +142,33 @@ def test_episode_equals_run_trial_at_fixed_stiffness(peg_dmp):
         assert rewards[-1] > 100.0
 
 
+class _JudgedFailed(ContactSkillEnv):
+    """The same trials, each judged a failure by the task: a finished episode that missed the
+    task's criterion (a strip segment unseated), without searching for one."""
+
+    def _judge(self):
+        return {**super()._judge(), "is_success": False}
+
+
+def test_task_completion_pays_kappa_only_for_a_success(peg_dmp):
+    """``completion="task"``: a finished episode the task judges failed scores ``kappa = -50``
+    (eq. 31's terminated), not 100: its last reward is 150 below the paper's, every other the
+    same; under the paper's completion the judgement does not enter the reward."""
+    def episode(env):
+        env.reset(options={"trial": 1})
+        a, rewards, done = stiffness_to_action(P.STIFFNESS), [], False
+        while not done:
+            _, r, done, _, info = env.step(a)
+            rewards.append(r)
+        return np.array(rewards), info
+
+    paper, info = episode(_JudgedFailed("peg-in-hole", peg_dmp, seed=4))
+    task, info_task = episode(_JudgedFailed("peg-in-hole", peg_dmp, seed=4, completion="task"))
+    assert info["outcome"] == info_task["outcome"] == "finished" and not info_task["is_success"]
+    np.testing.assert_array_equal(task[:-1], paper[:-1])
+    assert paper[-1] - task[-1] == pytest.approx(150.0)
+
+
 @settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(actions=st.lists(st.lists(st.floats(-1.0, 1.0), min_size=6, max_size=6),
                         min_size=3, max_size=12),
@@ -204,6 +231,8 @@ def test_bad_options_rejected(peg_dmp):
         ContactSkillEnv("peg-in-hole", peg_dmp, policy_period=0)
     with pytest.raises(ValueError, match="reward_scale must be one of paper, termination"):
         ContactSkillEnv("peg-in-hole", peg_dmp, reward_scale="sensor")
+    with pytest.raises(ValueError, match="completion must be one of paper, task"):
+        ContactSkillEnv("peg-in-hole", peg_dmp, completion="judge")
     with pytest.raises(RuntimeError, match="reset"):
         ContactSkillEnv("peg-in-hole", peg_dmp).step(np.zeros(6, np.float32))
 

@@ -29,6 +29,21 @@ def test_kappa():
     assert kappa(Outcome.ERROR) == -100.0
 
 
+def test_kappa_with_the_task_s_judgement():
+    """The ``"task"`` completion: a finished failure scores as terminated; a success, or no
+    judgement (the paper's completion), as eq. 31; other outcomes ignore the judgement."""
+    assert kappa(Outcome.FINISHED, success=False) == -50.0
+    assert kappa(Outcome.FINISHED, success=True) == kappa(Outcome.FINISHED) == 100.0
+    assert kappa("terminated", success=True) == -50.0
+    assert kappa(Outcome.ERROR, success=False) == -100.0
+    assert kappa(None, success=False) == 0.0
+    custom = RewardParams(finished=10.0, terminated=-7.0)
+    assert kappa("finished", custom, success=False) == -7.0
+    args = (np.zeros(3), [1.0, 0, 0, 0], np.zeros(6), np.zeros(3), [1.0, 0, 0, 0], np.zeros(6))
+    assert (reward(*args, "finished", success=True)
+            - reward(*args, "finished", success=False)) == pytest.approx(150.0)
+
+
 def test_perfect_tracking_is_two():
     terms = reward_terms([0.5, 0, 0.1], Q0, ZERO6, [0.5, 0, 0.1], Q0, ZERO6)
     assert terms == {"goal": 0.0, "p": 0.5, "q": 0.5, "F": 0.5, "M": 0.5}

@@ -851,6 +851,10 @@ def train(
         "--reward-scale", help="'paper': the reward's e_term as the paper gives them; "
         "'termination': each set to the task's own termination threshold (the strip's 12 N).")
     ] = "paper",
+    completion: Annotated[str, typer.Option(
+        "--completion", help="'paper': the reward's completion term pays every episode that "
+        "ran to its end; 'task': only those the task judges successful (a finished failure "
+        "scores as terminated).")] = "paper",
     robot: RobotOpt = None,
     ft: FtOpt = "robot",
     tcp: TcpOpt = "0,0,0",
@@ -880,6 +884,13 @@ def train(
             raise typer.BadParameter(f"expected one of {', '.join(REWARD_SCALES)}, got "
                                      f"{reward_scale!r}", param_hint="'--reward-scale'")
         env_kwargs["reward_scale"] = reward_scale
+    if completion != "paper":
+        from contact_skills.rl.reward import COMPLETIONS
+
+        if completion not in COMPLETIONS:
+            raise typer.BadParameter(f"expected one of {', '.join(COMPLETIONS)}, got "
+                                     f"{completion!r}", param_hint="'--completion'")
+        env_kwargs["completion"] = completion
     if robot is not None:
         if seeds is not None or envs != 1 or offset_range is not None or executor != "processes":
             raise typer.BadParameter("a robot trains one run in one environment, where it "

@@ -103,11 +103,13 @@ SAC_VARIANTS = (
     SacVariant("SAC trained at 0-3 mm", (("offset_range", (0.0, 0.003)),)),
     SacVariant("SAC, reward scaled to termination", (("reward_scale", "termination"),)),
     SacVariant("SAC observing phase and errors", (("extra_observations", ("phase", "errors")),)),
+    SacVariant("SAC rewarded for task success", (("completion", "task"),)),
 )
 """The ablation's variants (issue 12, item 3), one option each: episodes shifted by a draw from
 0-3 mm, the reward's ``e_term`` set to the task's termination rule
-(:func:`~contact_skills.rl.reward.scaled_to_termination`), and the reference phase and the state's
-deviations from the reference appended to the observation."""
+(:func:`~contact_skills.rl.reward.scaled_to_termination`), the reference phase and the state's
+deviations from the reference appended to the observation, and the completion term ``kappa``
+(eq. 31) paid only when the task succeeded (:data:`~contact_skills.rl.reward.COMPLETIONS`)."""
 
 
 def _quiet(label: str, done: int, total: int) -> None:

@@ -64,8 +64,11 @@ class RobotEnv(SkillEnv):
         (reported in the last step's ``info["episode_id"]``) or ``None``.
     first_episode
         Index of the first episode (a resumed run counts on).
-    K0, policy_period, rate_limit, wrench_cutoff, extra_observations, reward_params, reward_scale
-        As :class:`~contact_skills.rl.env.SkillEnv` (``K0`` default: the task's stiffness).
+    K0, policy_period, rate_limit, wrench_cutoff, extra_observations, reward_params, reward_scale,
+    completion
+        As :class:`~contact_skills.rl.env.SkillEnv` (``K0`` default: the task's stiffness). A
+        robot has no judge of the task but the outcome (a finished episode is a success), so
+        the ``"task"`` completion rewards as the paper's does.
     """
 
     def __init__(self, robot, task: Task, dmp: ContactDMP, *, interruption: Interruption,

@@ -76,8 +76,8 @@ from numpy.typing import ArrayLike, NDArray
 from contact_skills.control.filters import DEFAULT_WRENCH_CUTOFF
 from contact_skills.control.gains import PAPER_LIMITS, GainLimits
 from contact_skills.dmp import ContactDMP
-from contact_skills.rl.reward import (PAPER_REWARD, REWARD_SCALES, RewardParams, reward,
-                                      scaled_to_termination)
+from contact_skills.rl.reward import (COMPLETIONS, PAPER_REWARD, REWARD_SCALES, RewardParams,
+                                      reward, scaled_to_termination)
 from contact_skills.runtime.execution import Execution, Outcome
 from contact_skills.runtime.task import Task, get_task
 from contact_skills.runtime.trials import Trial, start_trial
@@ -245,7 +245,8 @@ class SkillEnv(gym.Env):
     K0
         Stiffness at the start of an episode (default: the task's); the first action is
         requested before the first cycle.
-    policy_period, rate_limit, wrench_cutoff, extra_observations, reward_params, reward_scale
+    policy_period, rate_limit, wrench_cutoff, extra_observations, reward_params, reward_scale,
+    completion
         As :class:`ContactSkillEnv`.
     """
 
@@ -256,7 +257,7 @@ class SkillEnv(gym.Env):
                  wrench_cutoff: float | None = DEFAULT_WRENCH_CUTOFF,
                  extra_observations: Sequence[str] = (),
                  reward_params: RewardParams = PAPER_REWARD,
-                 reward_scale: str = "paper") -> None:
+                 reward_scale: str = "paper", completion: str = "paper") -> None:
         if int(policy_period) < 1:
             raise ValueError(f"policy_period must be at least 1 control cycle, got {policy_period}")
         self.policy_period = int(policy_period)
@@ -273,6 +274,10 @@ class SkillEnv(gym.Env):
                              f"{reward_scale!r}")
         self.reward_params = (scaled_to_termination(task.termination, reward_params)
                               if reward_scale == "termination" else reward_params)
+        if completion not in COMPLETIONS:
+            raise ValueError(f"completion must be one of {', '.join(COMPLETIONS)}, got "
+                             f"{completion!r}")
+        self.completion = completion
         self.execution: Execution | None = None
         """The running (or last) episode's execution."""
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
@@ -307,12 +312,13 @@ class SkillEnv(gym.Env):
         ex.request_stiffness(requested_stiffness(action, ex, self.rate_limit))
         outcome = ex.run(self.policy_period)
         obs, (p, q, w), k = self._observe()
-        ref = ex.reference
-        r = reward(p, q, w, ref.positions[k], ref.quaternions[k], ref.wrenches[k], outcome,
-                   self.reward_params)
         info: dict[str, Any] = {"k": ex.k}
         if outcome is not None:
             info.update(self._judge())
+        success = bool(info["is_success"]) if "is_success" in info else None
+        ref = ex.reference
+        r = reward(p, q, w, ref.positions[k], ref.quaternions[k], ref.wrenches[k], outcome,
+                   self.reward_params, success if self.completion == "task" else None)
         return obs, r, outcome is not None, False, info
 
     def _observe(self) -> tuple[NDArray[np.float32], tuple[NDArray, NDArray, NDArray], int]:
@@ -364,6 +370,11 @@ class ContactSkillEnv(SkillEnv):
         ``"paper"`` (default): the thresholds of ``reward_params`` as given; ``"termination"``:
         each replaced by the task's own termination threshold
         (:func:`~contact_skills.rl.reward.scaled_to_termination`; beyond the paper, issue 12).
+    completion
+        What the reward's completion term ``kappa`` (eq. 31) counts as finished
+        (:data:`~contact_skills.rl.reward.COMPLETIONS`): ``"paper"`` (default), every episode
+        that ran to its end; ``"task"``, only those the task judges successful (beyond the
+        paper; a finished failure scores as terminated).
     """
 
     def __init__(self, task: str | Task = "peg-in-hole",
@@ -378,11 +389,12 @@ class ContactSkillEnv(SkillEnv):
                  K0: ArrayLike | None = None,
                  extra_observations: Sequence[str] = (),
                  reward_params: RewardParams = PAPER_REWARD,
-                 reward_scale: str = "paper") -> None:
+                 reward_scale: str = "paper", completion: str = "paper") -> None:
         self.task = get_task(task, params)
         super().__init__(self.task, K0, policy_period=policy_period, rate_limit=rate_limit,
                          wrench_cutoff=wrench_cutoff, extra_observations=extra_observations,
-                         reward_params=reward_params, reward_scale=reward_scale)
+                         reward_params=reward_params, reward_scale=reward_scale,
+                         completion=completion)
         self.dmp = resolve_dmp(dmp, self.task, db=db, n_basis=n_basis, cache_dir=cache_dir)
         self.offset = np.asarray(offset, dtype=float).reshape(3)
         if offset_range is None:

@@ -83,7 +83,8 @@ class PolicyStiffness(StiffnessSource):
         self.deterministic = bool(deterministic)
         self.settings = run_env_kwargs(self.checkpoint) if settings is None else dict(settings)
         known = {"policy_period", "rate_limit", "extra_observations", "K0", "wrench_cutoff",
-                 "reward_params", "reward_scale", "nominal", "n_basis", "cache_dir"}
+                 "reward_params", "reward_scale", "completion", "nominal", "n_basis",
+                 "cache_dir"}
         unknown = set(self.settings) - known
         if unknown:
             raise ValueError(f"unknown policy settings {sorted(unknown)}")

@@ -13,6 +13,13 @@ with ``|.|`` the Euclidean norm of the 3-vector, ``e^o`` the orientation error o
 (:func:`contact_skills.spatial.orientation_error`) and ``kappa`` (eq. 31) 100 when the task
 finished, -50 when it was terminated, -100 on a robot error and 0 while it runs.
 
+What "finished" means is a choice (:data:`COMPLETIONS`). The paper's is the movement's: "if the
+movement is eventually completed, the status is then finished" (Sec. V), whatever the task's own
+success criterion (Sec. VI: the peg's final depth) then says (``"paper"``). Beyond the paper,
+``"task"`` scores a finished episode that fails that criterion (a strip segment unseated, the tool
+off the strip, the peg not inserted) as terminated, so that a policy that drifts off the strip
+no longer earns what one that seats it earns.
+
 Why ``sqrt(3)``: the episode is terminated when any single axis deviates by more than its
 ``e_term``, so while it runs each 3-vector error is at most ``sqrt(3) e_term`` and every ``L`` lies
 in ``[0, 1]``. That bound holds only where the termination rule watches the element; a task that
@@ -34,7 +41,7 @@ from numpy.typing import ArrayLike
 from contact_skills.runtime.execution import Outcome, TerminationRule
 from contact_skills.spatial import orientation_error
 
-__all__ = ["PAPER_REWARD", "REWARD_SCALES", "RewardParams", "kappa", "reward", "reward_terms",
+__all__ = ["COMPLETIONS", "PAPER_REWARD", "REWARD_SCALES", "RewardParams", "kappa", "reward", "reward_terms",
            "scaled_to_termination"]
 
 
@@ -81,6 +88,12 @@ REWARD_SCALES = ("paper", "termination")
 rule the task runs with (``"termination"``, :func:`scaled_to_termination`)."""
 
 
+COMPLETIONS = ("paper", "task")
+"""What the completion term ``kappa`` (eq. 31) counts as finished (module docstring): every
+episode that ran to its end (``"paper"``), or only those the task also judges successful
+(``"task"``: a finished failure scores as terminated)."""
+
+
 def scaled_to_termination(rule: TerminationRule, params: RewardParams = PAPER_REWARD
                           ) -> RewardParams:
     """``params`` with each ``e_*`` set to the element of ``rule`` that terminates the episode.
@@ -105,22 +118,32 @@ def _L(x: float) -> float:
     return 1.0 - x / _SQRT3
 
 
-def kappa(outcome: Outcome | str | None, params: RewardParams = PAPER_REWARD) -> float:
-    """The completion term (eq. 31) of an outcome; ``None`` (still running) gives 0."""
+def kappa(outcome: Outcome | str | None, params: RewardParams = PAPER_REWARD,
+          success: bool | None = None) -> float:
+    """The completion term (eq. 31) of an outcome; ``None`` (still running) gives 0.
+
+    ``success``: the task's judgement of the episode, for the ``"task"`` completion of
+    :data:`COMPLETIONS`. ``False`` scores a finished episode as terminated; ``None`` (the paper's
+    completion) or ``True`` leave eq. 31 as it is.
+    """
     if outcome is None:
         return 0.0
+    outcome = Outcome(outcome)
+    if outcome is Outcome.FINISHED and success is False:
+        return params.terminated
     return {Outcome.FINISHED: params.finished, Outcome.TERMINATED: params.terminated,
-            Outcome.ERROR: params.error}[Outcome(outcome)]
+            Outcome.ERROR: params.error}[outcome]
 
 
 def reward_terms(p: ArrayLike, q: ArrayLike, wrench: ArrayLike, p_d: ArrayLike, q_d: ArrayLike,
                  wrench_d: ArrayLike, outcome: Outcome | str | None = None,
-                 params: RewardParams = PAPER_REWARD) -> dict[str, float]:
+                 params: RewardParams = PAPER_REWARD, success: bool | None = None
+                 ) -> dict[str, float]:
     """The weighted terms of eq. 29 by name (``goal, p, q, F, M``); their sum is the reward.
 
     ``p, p_d`` (3,) position and reference (m, base frame); ``q, q_d`` (4,) orientation and
     reference; ``wrench, wrench_d`` (6,) measured and desired wrench (TCP frame); ``outcome`` the
-    episode's outcome after this step (``None`` while running).
+    episode's outcome after this step (``None`` while running); ``success`` as :func:`kappa`.
     """
     w = np.asarray(wrench, dtype=float).reshape(6)
     w_d = np.asarray(wrench_d, dtype=float).reshape(6)
@@ -129,7 +152,7 @@ def reward_terms(p: ArrayLike, q: ArrayLike, wrench: ArrayLike, p_d: ArrayLike, 
     e_o = float(orientation_error(np.asarray(q, float).reshape(4),
                                   np.asarray(q_d, float).reshape(4)))
     return {
-        "goal": params.w_goal * kappa(outcome, params),
+        "goal": params.w_goal * kappa(outcome, params, success),
         "p": params.w_p * _L(e_pos / params.e_p),
         "q": params.w_q * _L(e_o / params.e_q),
         "F": params.w_F * _L(float(np.linalg.norm(w[:3] - w_d[:3])) / params.e_F),
@@ -139,7 +162,8 @@ def reward_terms(p: ArrayLike, q: ArrayLike, wrench: ArrayLike, p_d: ArrayLike, 
 
 def reward(p: ArrayLike, q: ArrayLike, wrench: ArrayLike, p_d: ArrayLike, q_d: ArrayLike,
            wrench_d: ArrayLike, outcome: Outcome | str | None = None,
-           params: RewardParams = PAPER_REWARD) -> float:
+           params: RewardParams = PAPER_REWARD, success: bool | None = None) -> float:
     """The paper's reward ``r(s, a)`` (eq. 29); arguments as :func:`reward_terms`."""
-    return float(sum(reward_terms(p, q, wrench, p_d, q_d, wrench_d, outcome, params).values()))
+    return float(sum(reward_terms(p, q, wrench, p_d, q_d, wrench_d, outcome, params,
+                                  success).values()))
 
