@@ -7,6 +7,11 @@ At the end they stop exactly the processes they started: each ``ray start --bloc
 own process group and stops its processes on SIGINT; SIGKILL to the group if it does not. Never
 ``ray stop``, which stops every Ray of the user.
 
+The cluster runs with token authentication (``RAY_AUTH_MODE=token``, the default from Ray 2.61,
+which refuses ``ray start`` without a token), as a lab's cluster should: a fresh token of its own
+goes to both nodes and to this process (``RAY_AUTH_TOKEN``, which Ray reads before its token
+file), set before this process first loads Ray, so that nothing in ``~/.ray`` is read or written.
+
 Ray is part of the ``test`` extra, so a missing Ray fails these tests rather than skipping them.
 """
 
@@ -14,6 +19,7 @@ from __future__ import annotations
 
 import json
 import os
+import secrets
 import shutil
 import signal
 import socket
@@ -109,22 +115,26 @@ def nodes():
     other fixtures work, and is stopped at the end of the module."""
     tmp = Path(tempfile.mkdtemp(prefix="rayt", dir="/tmp"))  # short: Ray's socket paths
     src = str(Path(contact_skills.__file__).resolve().parent.parent)
+    auth = {"RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": secrets.token_hex(16)}
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
         [src, *filter(None, os.environ.get("PYTHONPATH", "").split(os.pathsep))]),
-        "RAY_USAGE_STATS_ENABLED": "0"}
+        "RAY_USAGE_STATS_ENABLED": "0", **auth}
     env.pop("RAY_ADDRESS", None)
     port = _free_port()
-    procs = [_start(["--head", f"--port={port}", "--include-dashboard=false", *_node_args(tmp)],
-                    tmp / "head.log", env)]
-    try:
-        _wait_for_port(port, procs[0], tmp / "head.log")
-        procs.append(_start([f"--address={HOST}:{port}", *_node_args(tmp)], tmp / "node.log",
-                            env))
-        yield f"{HOST}:{port}", procs[1], tmp / "node.log"
-    finally:
-        left = _stop(procs)
-        shutil.rmtree(tmp, ignore_errors=True)
-        assert not left, f"Ray processes left running: {left}"
+    with pytest.MonkeyPatch.context() as mp:
+        for name, value in auth.items():
+            mp.setenv(name, value)
+        procs = [_start(["--head", f"--port={port}", "--include-dashboard=false",
+                         *_node_args(tmp)], tmp / "head.log", env)]
+        try:
+            _wait_for_port(port, procs[0], tmp / "head.log")
+            procs.append(_start([f"--address={HOST}:{port}", *_node_args(tmp)],
+                                tmp / "node.log", env))
+            yield f"{HOST}:{port}", procs[1], tmp / "node.log"
+        finally:
+            left = _stop(procs)
+            shutil.rmtree(tmp, ignore_errors=True)
+            assert not left, f"Ray processes left running: {left}"
 
 
 @pytest.fixture(scope="module")
@@ -280,6 +290,21 @@ def test_make_executor_builds_ray_by_name_and_rejects_bad_combinations(cluster):
         RayExecutor(address, num_cpus=2)
     with pytest.raises(ValueError, match="must not be empty"):
         RayExecutor(" ")
+
+
+def test_a_driver_without_the_cluster_s_token_is_refused_with_a_clear_error(cluster, tmp_path):
+    """A driver that has no token (none in its environment, none in its ``~/.ray``) cannot use
+    the cluster, and says why rather than hanging."""
+    address, _ = cluster
+    env = {k: v for k, v in os.environ.items() if k not in ("RAY_AUTH_TOKEN", "RAY_ADDRESS")}
+    env["HOME"] = str(tmp_path)
+    code = ("from contact_skills.runtime.ray_executor import RayExecutor\n"
+            f"RayExecutor({address!r}).cpus()\n")
+    t0 = time.monotonic()
+    run = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         timeout=120)
+    assert run.returncode != 0 and time.monotonic() - t0 < 120
+    assert "token" in run.stderr.lower() and address in run.stderr
 
 
 def test_a_dead_address_fails_at_once_with_a_clear_error():
