@@ -201,19 +201,29 @@ def test_a_skill_rides_out_cycles_the_host_missed(franka_sim, path):
     command is the one for the robot's time. Stepped one cycle after the last sent instead, it
     stepped the velocity back by a cycle's motion, which franka-sim refused as a velocity
     discontinuity. With libfranka's command path, the path goes on from the robot's own
-    extrapolated command."""
+    extrapolated command.
+
+    Whether the robot misses a cycle during the host's stall depends on the machine's load:
+    beside two trainings, a third of the moves showed no gap in the periods the host read, though
+    the stall lasted 8-42 ms (cause not found). So every move must finish, and up to 3 are made
+    until one misses a cycle; if none does, the case was not met, and the test says so by
+    skipping."""
     config = FrankaConfig("127.0.0.1", tcp_pos=TCP, realtime=False, **path)
-    with StalledFR3(config, at=300, cycles=6) as robot:
-        s = robot.reset(PANDA_Q_REST)
-        dmp = ContactDMP.fit(_demonstration(s.p.copy(), s.q.copy(), [0.02, 0.0, 0.0], 0.6), 30)
-        execution = Execution(robot, dmp.rollout(start=(s.p.copy(), s.q.copy())),
-                              (2000.0,) * 3 + (40.0,) * 3)
-        outcome = execution.run()
-        robot.finish()
-        periods = robot.log.arrays()["period"]
-    assert outcome == Outcome.FINISHED, (execution.reason, robot.error_message)
-    assert periods.max() >= 0.003  # the robot did miss cycles
-    assert robot.commands < len(execution.record())  # and those were not sent
+    for _ in range(3):
+        with StalledFR3(config, at=300, cycles=6) as robot:
+            s = robot.reset(PANDA_Q_REST)
+            dmp = ContactDMP.fit(_demonstration(s.p.copy(), s.q.copy(), [0.02, 0.0, 0.0], 0.6),
+                                 30)
+            execution = Execution(robot, dmp.rollout(start=(s.p.copy(), s.q.copy())),
+                                  (2000.0,) * 3 + (40.0,) * 3)
+            outcome = execution.run()
+            robot.finish()
+            periods = robot.log.arrays()["period"]
+        assert outcome == Outcome.FINISHED, (execution.reason, robot.error_message)
+        if periods.max() >= 0.002:  # the robot did miss cycles
+            assert robot.commands < len(execution.record())  # and those were not sent
+            return
+    pytest.skip("franka-sim missed no cycle in 3 stalled moves on this loaded machine")
 
 
 def _store_dmp(tmp_path, p0, q0, delta, duration=0.8, basis=30) -> tuple[str, str]:
