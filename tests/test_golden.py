@@ -47,17 +47,20 @@ FIXED_CASES = {
 }
 POLICY_CASE = "strip-500-untrained-sac-seed0-s0-t0"
 
+_ZEN_BITS: dict[str, str] = {
+    "peg-100-K600-s0-t0": "afe712e5b2c53f19cc373d3b63b8274a780416bc52d903dedc90525ab9ea7500",
+    "peg-100-K600-s0-t1": "3770fc4b841c7e0f43491adc520ad03393f04c77b6c856e43e89fc3f6d8338e9",
+    "peg-10000-K600-s0-t0": "f526e9fb8b7998bb4d1c34ed95406286b4a7e1e38f53a58115926e69bf4cc56c",
+    "strip-500-high-s0-t0": "5a7cec332dc9f88c69aa23ae94e1913fcded9926ccc0cf9a401756160c1167b7",
+    "strip-500-middle-off1mm-s0-t2":
+        "c971e5d8b449b1ed46be92c7ac2565250e6e706e663b1b078e26195bf6cf6578",
+    "strip-500-untrained-sac-seed0-s0-t0":
+        "0928a59293b29b62ee3d9c0cdac9bacb37fede77e6117ace38a21ebc8e6ae4ba",
+}
 GOLDEN_BITS: dict[str, dict[str, str]] = {
-    "mujoco 4.1.0, numba 0.68.1, numpy 2.4.6, torch 2.13.0+cpu, cpu znver1": {
-        "peg-100-K600-s0-t0": "afe712e5b2c53f19cc373d3b63b8274a780416bc52d903dedc90525ab9ea7500",
-        "peg-100-K600-s0-t1": "3770fc4b841c7e0f43491adc520ad03393f04c77b6c856e43e89fc3f6d8338e9",
-        "peg-10000-K600-s0-t0": "f526e9fb8b7998bb4d1c34ed95406286b4a7e1e38f53a58115926e69bf4cc56c",
-        "strip-500-high-s0-t0": "5a7cec332dc9f88c69aa23ae94e1913fcded9926ccc0cf9a401756160c1167b7",
-        "strip-500-middle-off1mm-s0-t2":
-            "c971e5d8b449b1ed46be92c7ac2565250e6e706e663b1b078e26195bf6cf6578",
-        "strip-500-untrained-sac-seed0-s0-t0":
-            "0928a59293b29b62ee3d9c0cdac9bacb37fede77e6117ace38a21ebc8e6ae4ba",
-    },
+    "mujoco 4.1.0, numba 0.68.1, numpy 2.4.6, torch 2.13.0+cpu, cpu znver1": _ZEN_BITS,
+    # measured on 2026-12-17: every case bit for bit as on znver1
+    "mujoco 4.1.0, numba 0.68.1, numpy 2.4.6, torch 2.13.0+cpu, cpu znver3": _ZEN_BITS,
 }
 """Bit-exact hashes per :func:`platform_key`."""
 
