@@ -144,7 +144,8 @@ def test_episode_equals_run_trial_at_fixed_stiffness(peg_dmp):
 
 class _JudgedFailed(ContactSkillEnv):
     """The same trials, each judged a failure by the task: a finished episode that missed the
-    task's criterion (a strip segment unseated), without searching for one."""
+    task's criterion (as a strip episode with a segment unseated does), without searching for
+    one."""
 
     def _judge(self):
         return {**super()._judge(), "is_success": False}

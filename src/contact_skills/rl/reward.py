@@ -41,8 +41,8 @@ from numpy.typing import ArrayLike
 from contact_skills.runtime.execution import Outcome, TerminationRule
 from contact_skills.spatial import orientation_error
 
-__all__ = ["COMPLETIONS", "PAPER_REWARD", "REWARD_SCALES", "RewardParams", "kappa", "reward", "reward_terms",
-           "scaled_to_termination"]
+__all__ = ["COMPLETIONS", "PAPER_REWARD", "REWARD_SCALES", "RewardParams", "kappa", "reward",
+           "reward_terms", "scaled_to_termination"]
 
 
 @dataclass(frozen=True)
