@@ -28,7 +28,7 @@ from contact_skills.cli import app
 from contact_skills.demonstration import Demonstration
 from contact_skills.dmp import ContactDMP
 from contact_skills.profiles import minimum_jerk
-from contact_skills.robot.franka import WORKSPACE_VIOLATION, FrankaConfig
+from contact_skills.robot.franka import STREAM_ERRORS, WORKSPACE_VIOLATION, FrankaConfig
 from contact_skills.robot.franka_fr3 import FR3Robot
 from contact_skills.robot.franka_sim import FrankaSim, HandPush, ensure_venv, sim_arm_mjcf
 from contact_skills.robot.limits import CARTESIAN_VELOCITY_DISCONTINUITY, ERROR_NAMES
@@ -224,6 +224,62 @@ def test_a_skill_rides_out_cycles_the_host_missed(franka_sim, path):
             assert robot.commands < len(execution.record())  # and those were not sent
             return
     pytest.skip("franka-sim missed no cycle in 3 stalled moves on this loaded machine")
+
+
+class JointStallFR3(FR3Robot):
+    """An FR3 whose host stalls ``ms`` milliseconds once, before the ``at``-th command of the
+    next joint move after :meth:`arm`: at 300 of a 40 degree wrist move, near its peak
+    acceleration."""
+
+    def __init__(self, config: FrankaConfig, at: int = 300, ms: float = 18.0) -> None:
+        super().__init__(config)
+        self.at, self.ms, self.armed = at, ms, False
+
+    def arm(self) -> None:
+        self.armed = True
+
+    def _joint_motion(self, trajectory) -> None:
+        stall, self.armed, commands = self.armed, False, [0]
+
+        def stalled(q0, t):
+            commands[0] += 1
+            if stall and commands[0] == self.at:
+                time.sleep(self.ms / 1e3)
+            return trajectory(q0, t)
+
+        super()._joint_motion(stalled)
+
+
+def test_a_joint_move_a_host_stall_stopped_is_made_again_from_where_the_arm_stopped(franka_sim):
+    """An 18 ms stall of the host in the middle of a joint move (franka-sim's robot then misses
+    10-15 of its cycles) stopped it with a discontinuity in 6 of 6 tries here. Without retries
+    that is the move's error; with one, the move goes on from where the arm stopped and arrives.
+    Whether the stall costs the robot cycles depends on the machine, so up to 3 rounds are made
+    until the stall stops the move without retries; if none does, the test skips."""
+    goal = np.array(PANDA_Q_REST)
+    goal[4] += np.radians(40.0)
+    for _ in range(3):
+        with JointStallFR3(FrankaConfig("127.0.0.1", tcp_pos=TCP, realtime=False,
+                                        joint_speed=JOINT_SPEED, joint_move_retries=0)) as robot:
+            robot.reset(PANDA_Q_REST)
+            robot.arm()
+            try:
+                robot.move_to_joint_positions(goal)
+                continue  # the stall cost no cycles, or too few
+            except RuntimeError as e:
+                assert robot.error in STREAM_ERRORS and robot.error in str(e), e
+        with JointStallFR3(FrankaConfig("127.0.0.1", tcp_pos=TCP, realtime=False,
+                                        joint_speed=JOINT_SPEED)) as robot:
+            robot.reset(PANDA_Q_REST)
+            for _ in range(3):  # each move must arrive; one at least must have been stopped
+                robot.arm()
+                robot.move_to_joint_positions(goal)
+                np.testing.assert_allclose(robot.read_state().joint_pos, goal, atol=0.01)
+                assert robot.error is None and len(robot.joint_move_stops) <= 3
+                robot.move_to_joint_positions(PANDA_Q_REST)
+            assert robot.joint_move_stops and set(robot.joint_move_stops) <= STREAM_ERRORS
+        return
+    pytest.skip("an 18 ms host stall never stopped a joint move on this machine")
 
 
 def _store_dmp(tmp_path, p0, q0, delta, duration=0.8, basis=30) -> tuple[str, str]:

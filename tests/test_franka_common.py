@@ -100,6 +100,8 @@ def test_config_validation_and_collision_defaults():
         F.FrankaConfig("")
     with pytest.raises(ValueError, match="unit"):
         F.FrankaConfig("172.16.0.2", tcp_quat=(1.0, 1.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="joint_move_retries must be >= 0, got -1"):
+        F.FrankaConfig("172.16.0.2", joint_move_retries=-1)
     cfg = F.FrankaConfig("172.16.0.2", tcp_pos=(0, 0, 0.1))
     np.testing.assert_allclose(cfg.F_T_TCP[:3, 3], [0, 0, 0.1])
     load = F.Load.solid_cylinder(0.5, 0.04, 0.1, com_z=0.05)

@@ -41,6 +41,7 @@ from contact_skills.profiles import minimum_jerk
 from contact_skills.robot.command_path import CommandPath
 from contact_skills.robot.franka import (
     INTERRUPTED,
+    STREAM_ERRORS,
     WRENCH_SOURCE_ERROR,
     CycleLog,
     FrankaConfig,
@@ -155,6 +156,9 @@ class FrankaRobot(Robot):
                                  robot=self.robot_name)
         self._moving = False
         self._collector = _CollectorPause()
+        self.joint_move_stops: list[str] = []
+        """The stream errors joint moves rode out (:meth:`move_to_joint_positions`), oldest
+        first: a host that keeps losing cycles shows here before it fails a move."""
         self._elapsed = 1
         """Robot cycles the last exchange took: more than 1 when the host missed some."""
         start = (self._state.p_c.copy(), self._state.q_c.copy())
@@ -355,24 +359,37 @@ class FrankaRobot(Robot):
     def move_to_joint_positions(self, joint_pos: ArrayLike) -> None:
         """A smooth (quintic) joint-space move to ``joint_pos``, within
         :attr:`FrankaConfig.joint_speed` of the robot's velocity and acceleration limits, timed
-        by the robot's clock. Raises ``RuntimeError`` with the mapped error if the robot stops
-        it."""
+        by the robot's clock.
+
+        A move that a stream error (:data:`~contact_skills.robot.franka.STREAM_ERRORS`) stopped
+        is recovered and planned again from where the arm stopped, up to
+        :attr:`FrankaConfig.joint_move_retries` times; :attr:`joint_move_stops` keeps the
+        errors it rode out. Raises ``RuntimeError`` with the mapped error if the robot stops it
+        otherwise, or once more than that."""
         goal = check_joint_goal(joint_pos, self.robot_name)
         self.finish()
-        duration: list[float] = []
+        for attempt in range(self.config.joint_move_retries + 1):
+            duration: list[float] = []
 
-        def trajectory(q0: np.ndarray, t: float) -> tuple[list[float], bool]:
-            if not duration:
-                duration.append(joint_move_duration(q0, goal, self.robot_name,
-                                                    self.config.joint_speed))
-            return (q0 + minimum_jerk(t / duration[0]) * (goal - q0)).tolist(), t >= duration[0]
+            def trajectory(q0: np.ndarray, t: float) -> tuple[list[float], bool]:
+                if not duration:
+                    duration.append(joint_move_duration(q0, goal, self.robot_name,
+                                                        self.config.joint_speed))
+                return (q0 + minimum_jerk(t / duration[0]) * (goal - q0)).tolist(), \
+                    t >= duration[0]
 
-        try:
-            with self._collector:
-                self._joint_motion(trajectory)
-        except self._control_errors as e:
-            self._fail(str(e))
-            raise RuntimeError(f"the joint move stopped: {self._state.error} ({e})") from e
+            try:
+                with self._collector:
+                    self._joint_motion(trajectory)
+                break
+            except self._control_errors as e:
+                self._fail(str(e))
+                if (self._state.error not in STREAM_ERRORS
+                        or attempt == self.config.joint_move_retries):
+                    raise RuntimeError(
+                        f"the joint move stopped: {self._state.error} ({e})") from e
+                self.joint_move_stops.append(self._state.error)
+                self.recover()
         self._read_idle()
 
     def guide(self, step: Callable[[RobotState], bool], law: GuidingLaw | None = None) -> None:
