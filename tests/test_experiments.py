@@ -124,8 +124,26 @@ def test_the_time_table_counts_the_reused_trials_in_the_prediction(tmp_path):
     text = report.write_report(res, tmp_path).read_text()
     # serial 4 CPU-s; 80 CPU-s of jobs: 4 + 80 / N, never below 4 + 3
     assert "| sensitivity | 22 | 24 | 20 | 10 | 60 | 30 (2 without) | 84 | 44 | 14 | 7 |" in text
-    assert ("2 reused trials were stored before their CPU-seconds were kept"
+    assert ("2 reused trials or trainings were stored before their CPU-seconds were kept"
             in " ".join(text.split()))
+
+
+def test_reused_trainings_count_in_the_background_row_and_the_total():
+    """A background training that spent 100 CPU-s now beside two reused runs, one stored at
+    50 CPU-s and one from before the figures were kept: 150 on any number of cores, the unknown
+    one said; the total takes it as one serial job of 150."""
+    from contact_skills.experiments import _background_cpu, _cpu_summary
+    from contact_skills.runtime.executor import CpuUse
+
+    row = _background_cpu(100.0, [50.0, None])
+    assert (row["cpu_seconds"], row["reused_seconds"], row["reused_jobs"],
+            row["unknown_jobs"]) == (100.0, 50.0, 2, 1)
+    assert set(row["predicted"].values()) == {150.0}
+    total = _cpu_summary(CpuUse(own=4.0, jobs=20.0, elsewhere=20.0, longest=3.0, n_jobs=10),
+                         100.0, [50.0, None])
+    assert (total["jobs"], total["reused_seconds"], total["unknown_jobs"]) == (11, 50.0, 1)
+    assert total["longest_job"] == 150.0 and total["predicted"]["32"] == pytest.approx(154.0)
+    assert total["predicted"]["1"] == pytest.approx(4.0 + 20.0 + 100.0 + 50.0)
 
 
 def _search(label, successes):
@@ -373,6 +391,12 @@ def test_reproduce_tiny_budget_twice(tmp_path):
         runs = s.connection.execute("SELECT status FROM training_runs").fetchall()
     assert [r[0] for r in runs] == ["finished"] * len(_sac_trainings(TINY)) == ["finished"] * 4
     reproduce(db, out, settings=TINY)
+    # the second run's time table counts the trainings it took from the store at their cost
+    stored = [r["cpu_seconds"] for r in Store(db).list_training_runs()]
+    again = json.loads((out / "results.json").read_text())["cpu"][background]
+    assert again["reused_jobs"] == 4 and again["unknown_jobs"] == 0
+    assert again["reused_seconds"] == pytest.approx(sum(stored)) and all(c > 0 for c in stored)
+    assert again["predicted"]["32"] == pytest.approx(again["cpu_seconds"] + sum(stored))
     with Store(db) as s:
         assert s.counts() == counts  # nothing new: every stage reused
         row = results["strip"][2]

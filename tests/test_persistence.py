@@ -156,6 +156,8 @@ def test_real_robot_and_unknown_settings_stay_full_rate(store, peg):
 
 
 def test_a_version_1_database_migrates_and_its_episodes_still_verify(tmp_path, peg, monkeypatch):
+    """Through every migration: its episodes as stored and verified, its training runs with
+    their cost unknown (version 3's ``cpu_seconds`` NULL)."""
     _, demo, dmp, result = peg
     path = tmp_path / "v1.db"
     with monkeypatch.context() as m:  # the store as schema version 1 wrote it
@@ -163,6 +165,7 @@ def test_a_version_1_database_migrates_and_its_episodes_still_verify(tmp_path, p
         m.setattr(store_mod, "SCHEMA_VERSION", 1)
         with Store(path) as s:
             dmp_id = s.add_dmp(dmp, s.add_demonstration(demo))
+            run = s.add_training_run(task="peg-in-hole", dmp_id=dmp_id, config={})
     old = float32(result.record)
     with sqlite3.connect(path) as c:
         c.execute("INSERT INTO episodes (dmp_id, task, trial, seed, outcome, reason, success, "
@@ -173,7 +176,8 @@ def test_a_version_1_database_migrates_and_its_episodes_still_verify(tmp_path, p
     c.close()
 
     with Store(path) as s:
-        assert s.schema_version == store_mod.SCHEMA_VERSION == 2
+        assert s.schema_version == store_mod.SCHEMA_VERSION == 3
+        assert s.get_training_run(run)["cpu_seconds"] is None
         ep = s.get_episode(1)
         assert ep.full_rate and ep.record_hash is None and ep.regeneration is None
         rec = P.load_record(s, 1)
@@ -182,4 +186,4 @@ def test_a_version_1_database_migrates_and_its_episodes_still_verify(tmp_path, p
             np.testing.assert_array_equal(getattr(rec, name), a)
         assert P.regenerate_record(s, 1).meta["verified"] == "the stored arrays"
     with Store(path) as s:  # reopening does not migrate again
-        assert s.schema_version == 2 and len(s.list_episodes()) == 1
+        assert s.schema_version == 3 and len(s.list_episodes()) == 1

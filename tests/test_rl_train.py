@@ -59,8 +59,14 @@ def test_interrupted_run_resumes_with_the_same_step_count(tmp_path, peg_dmp):
     run = store.list_training_runs()[0]
     assert run["status"] == "interrupted" and run["steps"] == 150
     assert store.latest_checkpoint(run["id"])["step"] == 150
+    first = run["cpu_seconds"]  # what the interrupted session cost
+    assert first > 0
 
+    own = time.process_time()
     info = train(run_dir=run_dir, store=store, run_id=run["id"], threads=1)
+    own = time.process_time() - own
+    # the resumed session adds its cost: the learner's (this process) and its environment's
+    assert store.get_training_run(run["id"])["cpu_seconds"] - first >= own > 0
     assert info.resumed_from == 150 and info.steps == 300 and info.total_steps == 300
     assert store.get_training_run(run["id"])["status"] == "finished"
     assert [c["step"] for c in store.connection.execute(

@@ -326,6 +326,14 @@ def test_training_tables(db):
         got = s.get_training_run(run)
         assert (got["status"], got["steps"], got["config"]) == ("finished", 2000, {"lr": 3e-4})
         assert got["updated"] >= got["created"]
+        assert got["cpu_seconds"] is None  # not measured yet: unknown, not free
+        s.add_training_cpu(run, 12.5)
+        s.add_training_cpu(run, 0.25)  # a resumed session adds its own
+        assert s.get_training_run(run)["cpu_seconds"] == 12.75
+        with pytest.raises(ValueError, match="CPU-seconds must be >= 0, got -1.0"):
+            s.add_training_cpu(run, -1.0)
+        with pytest.raises(NotFoundError, match=f"no training run with id {run + 1}"):
+            s.add_training_cpu(run + 1, 1.0)
         assert s.add_learning_curve_rows(run, [(10, 0, -1.5, 0, 100),
                                                {"step": 20, "episode": 1, "ret": 2.5,
                                                 "success": True, "length": 90}]) == 2

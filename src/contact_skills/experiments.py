@@ -50,7 +50,7 @@ import contextlib
 import json
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -831,8 +831,10 @@ def _train_all(db: str, dmps: dict[str, Any], settings: Settings, run_root: str,
                pipe: Any) -> None:
     """Process target of :class:`BackgroundTraining`: every training of
     :func:`_sac_trainings` to its end, one after the other, in a store connection of its own.
-    Sends ``("progress", (label, done, total))`` as they advance, then ``("ok", CPU-seconds)``
-    or ``("error", traceback)``, on the pipe."""
+    Sends ``("progress", (label, done, total))`` as they advance, then ``("ok", (CPU-seconds,
+    reused))`` or ``("error", traceback)``, on the pipe: ``reused`` holds, per training whose run
+    the store had already, the CPU-seconds stored with it (``None``: trained before they were
+    kept)."""
     import resource
     import traceback
 
@@ -840,13 +842,18 @@ def _train_all(db: str, dmps: dict[str, Any], settings: Settings, run_root: str,
         pipe.send(("progress", (label, done, total)))
 
     try:
+        reused: list[float | None] = []
         with Store(db) as store:
             for task, seed, variant in _sac_trainings(settings):
+                run = _find_run(store, task, _sac_dmp(dmps, settings, task), settings, seed,
+                                variant)
+                if run is not None:
+                    reused.append(run["cpu_seconds"])
                 _trained_run(store, dmps, settings, task, seed, Path(run_root), variant=variant,
                              progress=progress)
         usage = [resource.getrusage(w) for w in (resource.RUSAGE_SELF,
                                                  resource.RUSAGE_CHILDREN)]
-        pipe.send(("ok", sum(u.ru_utime + u.ru_stime for u in usage)))
+        pipe.send(("ok", (sum(u.ru_utime + u.ru_stime for u in usage), reused)))
     except KeyboardInterrupt:
         pipe.send(("error", "interrupted"))
     except BaseException:
@@ -894,6 +901,9 @@ class BackgroundTraining:
         self.cpu_seconds = float("nan")
         """CPU-seconds of the trainings, learner and environment processes (after
         :meth:`wait`)."""
+        self.reused: list[float | None] = []
+        """Per training resumed or taken from the store: the CPU-seconds stored with its run
+        (``None``: not stored), after :meth:`wait`."""
 
     def _relay_progress(self, receiver: Any, progress: Progress) -> None:
         """Pass the process's progress on until its outcome (or its end) arrives."""
@@ -924,7 +934,7 @@ class BackgroundTraining:
         status, value = self._outcome
         if status != "ok":
             raise RuntimeError(f"SAC training failed: {value}")
-        self.cpu_seconds = float(value)
+        self.cpu_seconds, self.reused = float(value[0]), list(value[1])
 
     def close(self) -> None:
         """Stop the process if it still runs."""
@@ -1268,7 +1278,7 @@ def reproduce(db: str | Path, out_dir: str | Path, quick: bool = False, workers:
             timed("waiting for the SAC training", training.wait)
         background = "SAC training (in the background from the DMPs on)"
         timings[background] = training.wall_seconds
-        cpu[background] = _background_cpu(training.cpu_seconds)
+        cpu[background] = _background_cpu(training.cpu_seconds, training.reused)
         sac = timed("SAC", lambda: stage_sac(store, dmps, settings, out / "runs", **kw))
         sweep = timed("offset sweep",
                       lambda: stage_offset_sweep(store, dmps, sac, settings, **kw))
@@ -1280,7 +1290,7 @@ def reproduce(db: str | Path, out_dir: str | Path, quick: bool = False, workers:
                    "knobs": [asdict(k) for k in KNOBS], "timings": timings, "cpu": cpu}
         figures = timed("figures", lambda: _figures(store, results, settings, out))
     timings["total"] = time.perf_counter() - t_all
-    cpu["total"] = _cpu_summary(whole, beside=training.cpu_seconds)
+    cpu["total"] = _cpu_summary(whole, training.cpu_seconds, training.reused)
     results["figures"] = figures
     (out / "results.json").write_text(json.dumps(results, indent=1, default=_json_default))
     return report.write_report(results, out)
@@ -1290,27 +1300,36 @@ PREDICT_CORES = (1, 2, 8, 32)
 """Core counts the report predicts each stage's wall time for (:meth:`CpuUse.predict`)."""
 
 
-def _cpu_summary(use: CpuUse, beside: float = 0.0) -> dict[str, float]:
+def _cpu_summary(use: CpuUse, beside: float = 0.0,
+                 beside_reused: Sequence[float | None] = ()) -> dict[str, float]:
     """A stage's CPU-seconds as the report gives them: in all (this process and the workers),
     in executor jobs (what more cores share), the longest job, the stored CPU-seconds of the
     trials reused from the store (and how many had none stored), and the predicted wall seconds
     of the stage from scratch on each of :data:`PREDICT_CORES` cores. ``beside``: the
     CPU-seconds of a serial process that ran beside it (:class:`BackgroundTraining`), counted as
-    one more job."""
-    if beside:
+    one more job, with ``beside_reused`` the stored CPU-seconds of the trainings it took from
+    the store (:attr:`BackgroundTraining.reused`), a part of that job."""
+    if beside or beside_reused:
+        known = [float(f) for f in beside_reused if f is not None]
         use = replace(use, jobs=use.jobs + beside, elsewhere=use.elsewhere + beside,
-                      longest=max(use.longest, beside), n_jobs=use.n_jobs + 1)
+                      longest=max(use.longest, beside + sum(known)), n_jobs=use.n_jobs + 1,
+                      reused=use.reused + sum(known), n_reused=use.n_reused + len(beside_reused),
+                      n_unknown=use.n_unknown + len(beside_reused) - len(known))
     return {"cpu_seconds": use.total, "job_seconds": use.jobs, "serial_seconds": use.serial,
             "longest_job": use.longest, "jobs": use.n_jobs, "reused_seconds": use.reused,
             "reused_jobs": use.n_reused, "unknown_jobs": use.n_unknown,
             "predicted": {str(n): use.predict(n) for n in PREDICT_CORES}}
 
 
-def _background_cpu(seconds: float) -> dict[str, float]:
-    """The report's CPU entry of :class:`BackgroundTraining`: serial, whatever the cores."""
+def _background_cpu(seconds: float, reused: Sequence[float | None] = ()) -> dict[str, float]:
+    """The report's CPU entry of :class:`BackgroundTraining`: serial, whatever the cores, its
+    prediction the CPU-seconds spent now plus those stored with the trainings it reused."""
+    known = [float(f) for f in reused if f is not None]
+    whole = seconds + sum(known)
     return {"cpu_seconds": seconds, "job_seconds": 0.0, "serial_seconds": seconds,
-            "longest_job": seconds, "jobs": 0, "reused_seconds": 0.0, "reused_jobs": 0,
-            "unknown_jobs": 0, "predicted": {str(n): seconds for n in PREDICT_CORES}}
+            "longest_job": whole, "jobs": 0, "reused_seconds": sum(known),
+            "reused_jobs": len(reused), "unknown_jobs": len(reused) - len(known),
+            "predicted": {str(n): whole for n in PREDICT_CORES}}
 
 
 def _json_default(o: Any) -> Any:

@@ -491,8 +491,8 @@ def _timings(results: Mapping[str, Any]) -> str:
                      f"{_reused_jobs(c)} | "
                      + " | ".join(f"{c['predicted'][n]:.0f}" for n in cores) + " |")
     gap = ("" if not unknown else
-           f" {unknown} reused trials were stored before their CPU-seconds were kept: the "
-           "predictions leave them out and are short by their cost.")
+           f" {unknown} reused trials or trainings were stored before their CPU-seconds were "
+           "kept: the predictions leave them out and are short by their cost.")
     return ("Wall seconds of this run with its executor "
             f"({results.get('workers', 1)} worker(s)), the CPU-seconds each stage spent (this "
             "process and the jobs' own CPU time in the workers), the part spent in executor jobs "
@@ -503,8 +503,8 @@ def _timings(results: Mapping[str, Any]) -> str:
             "but no sooner than the longest (workers' start-up and waits between dependent "
             "batches are left out, so these are lower estimates). The SAC training runs in a "
             "process of its own beside the stages from the DMPs to the SAC stage: serial on any "
-            "number of cores; the total counts it as one more job; a training reused from the "
-            "store is not counted." + gap + "\n\n" + "\n".join(lines))
+            "number of cores; the total counts it as one more job. A training taken from the "
+            "store or resumed counts the CPU-seconds stored with its run as reused." + gap + "\n\n" + "\n".join(lines))
 
 
 def _reused_jobs(c: Mapping[str, Any]) -> str:

@@ -15,7 +15,9 @@ bytes of ``numpy.savez_compressed`` (episode arrays since version 2: :func:`seri
   mz)``, primary key ``(demo_id, idx)``; units and frames as in :mod:`contact_skills.spatial`.
 - ``dmps(id, demo_id -> demonstrations, n_basis, params JSON, weights blob, created)``: the DMP's
   own serialisation, ``ContactDMP.to_arrays()`` -> ``(params, arrays)``.
-- ``training_runs(id, task, dmp_id -> dmps, config JSON, status, steps, created, updated)``
+- ``training_runs(id, task, dmp_id -> dmps, config JSON, status, steps, created, updated,
+  cpu_seconds)``: ``cpu_seconds`` is what the run's training has cost, learner and environment
+  processes, summed over its sessions (NULL for runs trained before version 3).
 - ``checkpoints(id, run_id -> training_runs, step, path, created)``: a saved policy.
 - ``episodes(id, dmp_id -> dmps, policy_id -> checkpoints or NULL for a fixed stiffness, task,
   trial, seed, outcome in finished|terminated|error, reason, success 0|1, stiffness JSON, offset,
@@ -182,7 +184,12 @@ _V2 = (
     "ALTER TABLE episodes ADD COLUMN regeneration TEXT",
 )
 
-MIGRATIONS: list[Callable[[sqlite3.Connection], None]] = [_sql(*_V1), _sql(*_V2)]
+_V3 = (
+    # a run trained before was not measured: NULL, not 0
+    "ALTER TABLE training_runs ADD COLUMN cpu_seconds REAL",
+)
+
+MIGRATIONS: list[Callable[[sqlite3.Connection], None]] = [_sql(*_V1), _sql(*_V2), _sql(*_V3)]
 """``MIGRATIONS[v - 1]`` brings the schema from version ``v - 1`` to ``v``. Append, never edit."""
 
 SCHEMA_VERSION = len(MIGRATIONS)
@@ -653,6 +660,16 @@ class Store:
         with self.transaction() as c:
             if c.execute(f"UPDATE training_runs SET {', '.join(sets)} WHERE id = ?",
                          [*args, run_id]).rowcount == 0:
+                raise NotFoundError(f"no training run with id {run_id}")
+
+    def add_training_cpu(self, run_id: int, seconds: float) -> None:
+        """Add ``seconds`` of CPU time to the run's ``cpu_seconds`` (a resumed training adds
+        its session's to the earlier sessions')."""
+        if not seconds >= 0:
+            raise ValueError(f"CPU-seconds must be >= 0, got {seconds}")
+        with self.transaction() as c:
+            if c.execute("UPDATE training_runs SET cpu_seconds = COALESCE(cpu_seconds, 0) + ? "
+                         "WHERE id = ?", (float(seconds), run_id)).rowcount == 0:
                 raise NotFoundError(f"no training run with id {run_id}")
 
     def get_training_run(self, run_id: int) -> dict[str, Any]:

@@ -290,7 +290,7 @@ def train(task: str | Task | None = None, dmp: ContactDMP | int | None = None, *
 
     from contact_skills.rl.sac import OverlappedTraining, torch_threads
 
-    t_start = time.perf_counter()
+    t_start, cpu_start = time.perf_counter(), _cpu_seconds()
     if (robot is None) != (robot_env is None):
         raise ValueError("training on a robot needs both its environment and its settings")
     config, run_dir, manifest, run_id = _resolve_run(
@@ -372,7 +372,19 @@ def train(task: str | Task | None = None, dmp: ContactDMP | int | None = None, *
             store.update_training_run(run_id, status="interrupted")
         raise
     finally:
-        venv.close()
+        venv.close()  # joins the environments' processes, so that their CPU time counts
+        if store is not None:
+            store.add_training_cpu(run_id, _cpu_seconds() - cpu_start)
+
+
+def _cpu_seconds() -> float:
+    """CPU-seconds (user and system) of this process and of its children that have ended: a
+    training's learner and, once the vectorised environment's ``close`` has joined them, its
+    environment processes."""
+    import resource
+
+    return sum(u.ru_utime + u.ru_stime for u in (resource.getrusage(resource.RUSAGE_SELF),
+                                                 resource.getrusage(resource.RUSAGE_CHILDREN)))
 
 
 def _warm_up(model) -> None:
