@@ -877,20 +877,15 @@ def train(
         env_kwargs["policy_period"] = policy_period
     if offset_range is not None:
         env_kwargs["offset_range"] = _parse_range_mm(offset_range)
-    if reward_scale != "paper":
-        from contact_skills.rl.reward import REWARD_SCALES
+    from contact_skills.rl.reward import COMPLETIONS, REWARD_SCALES
 
-        if reward_scale not in REWARD_SCALES:
-            raise typer.BadParameter(f"expected one of {', '.join(REWARD_SCALES)}, got "
-                                     f"{reward_scale!r}", param_hint="'--reward-scale'")
-        env_kwargs["reward_scale"] = reward_scale
-    if completion != "paper":
-        from contact_skills.rl.reward import COMPLETIONS
-
-        if completion not in COMPLETIONS:
-            raise typer.BadParameter(f"expected one of {', '.join(COMPLETIONS)}, got "
-                                     f"{completion!r}", param_hint="'--completion'")
-        env_kwargs["completion"] = completion
+    for name, value, choices in (("reward_scale", reward_scale, REWARD_SCALES),
+                                 ("completion", completion, COMPLETIONS)):
+        if value not in choices:
+            raise typer.BadParameter(f"expected one of {', '.join(choices)}, got {value!r}",
+                                     param_hint=f"'--{name.replace('_', '-')}'")
+        if value != "paper":
+            env_kwargs[name] = value
     if robot is not None:
         if seeds is not None or envs != 1 or offset_range is not None or executor != "processes":
             raise typer.BadParameter("a robot trains one run in one environment, where it "
