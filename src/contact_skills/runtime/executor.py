@@ -122,9 +122,13 @@ class ProcessExecutor(Executor):
         """End the workers at once, their running jobs unfinished (as Ray's forced cancel does),
         so that Ctrl-C does not wait for the trials in flight and the queued ones behind them: a
         worker that gets its own SIGINT only ends its current job, then takes the next. The next
-        call starts a new pool. (Python 3.14's ``terminate_workers``, which 3.11 lacks.)"""
+        call starts a new pool. Python 3.14's ``terminate_workers`` does this (and the shutdown);
+        before it, the pool's own (private) ``_processes`` are the only handle on them."""
         pool, self._pool = self._pool, None
         if pool is None:
+            return
+        if hasattr(pool, "terminate_workers"):
+            pool.terminate_workers()
             return
         for process in list((getattr(pool, "_processes", None) or {}).values()):
             process.terminate()
