@@ -369,18 +369,9 @@ class FrankaRobot(Robot):
         goal = check_joint_goal(joint_pos, self.robot_name)
         self.finish()
         for attempt in range(self.config.joint_move_retries + 1):
-            duration: list[float] = []
-
-            def trajectory(q0: np.ndarray, t: float) -> tuple[list[float], bool]:
-                if not duration:
-                    duration.append(joint_move_duration(q0, goal, self.robot_name,
-                                                        self.config.joint_speed))
-                return (q0 + minimum_jerk(t / duration[0]) * (goal - q0)).tolist(), \
-                    t >= duration[0]
-
             try:
                 with self._collector:
-                    self._joint_motion(trajectory)
+                    self._joint_motion(self._quintic_to(goal))
                 break
             except self._control_errors as e:
                 self._fail(str(e))
@@ -391,6 +382,21 @@ class FrankaRobot(Robot):
                 self.joint_move_stops.append(self._state.error)
                 self.recover()
         self._read_idle()
+
+    def _quintic_to(self, goal: np.ndarray) -> Callable[[np.ndarray, float],
+                                                         tuple[list[float], bool]]:
+        """A joint move's trajectory for :meth:`_joint_motion`: ``(q0, t) -> (q, last)`` from the
+        joints ``q0`` of the motion's first state to ``goal``, its duration planned at the first
+        call."""
+        duration: list[float] = []
+
+        def trajectory(q0: np.ndarray, t: float) -> tuple[list[float], bool]:
+            if not duration:
+                duration.append(joint_move_duration(q0, goal, self.robot_name,
+                                                    self.config.joint_speed))
+            return (q0 + minimum_jerk(t / duration[0]) * (goal - q0)).tolist(), t >= duration[0]
+
+        return trajectory
 
     def guide(self, step: Callable[[RobotState], bool], law: GuidingLaw | None = None) -> None:
         """Hand-guiding: run ``law`` (default :class:`~contact_skills.robot.guiding.GuidingLaw`
