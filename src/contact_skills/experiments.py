@@ -835,8 +835,9 @@ def _train_all(db: str, dmps: dict[str, Any], settings: Settings, run_root: str,
     reused))`` or ``("error", traceback)``, on the pipe: ``reused`` holds, per training whose run
     the store had already, the CPU-seconds stored with it (``None``: trained before they were
     kept)."""
-    import resource
     import traceback
+
+    from contact_skills.runtime.executor import process_tree_cpu_seconds
 
     def progress(label: str, done: int, total: int) -> None:
         pipe.send(("progress", (label, done, total)))
@@ -851,9 +852,7 @@ def _train_all(db: str, dmps: dict[str, Any], settings: Settings, run_root: str,
                     reused.append(run["cpu_seconds"])
                 _trained_run(store, dmps, settings, task, seed, Path(run_root), variant=variant,
                              progress=progress)
-        usage = [resource.getrusage(w) for w in (resource.RUSAGE_SELF,
-                                                 resource.RUSAGE_CHILDREN)]
-        pipe.send(("ok", (sum(u.ru_utime + u.ru_stime for u in usage), reused)))
+        pipe.send(("ok", (process_tree_cpu_seconds(), reused)))
     except KeyboardInterrupt:
         pipe.send(("error", "interrupted"))
     except BaseException:

@@ -504,7 +504,8 @@ def _timings(results: Mapping[str, Any]) -> str:
             "batches are left out, so these are lower estimates). The SAC training runs in a "
             "process of its own beside the stages from the DMPs to the SAC stage: serial on any "
             "number of cores; the total counts it as one more job. A training taken from the "
-            "store or resumed counts the CPU-seconds stored with its run as reused." + gap + "\n\n" + "\n".join(lines))
+            "store or resumed counts the CPU-seconds stored with its run as reused." + gap
+            + "\n\n" + "\n".join(lines))
 
 
 def _reused_jobs(c: Mapping[str, Any]) -> str:

@@ -315,10 +315,11 @@ class SkillEnv(gym.Env):
         info: dict[str, Any] = {"k": ex.k}
         if outcome is not None:
             info.update(self._judge())
-        success = info.get("is_success") if self.completion == "task" else None
+        success = (bool(info["is_success"])
+                   if self.completion == "task" and "is_success" in info else None)
         ref = ex.reference
         r = reward(p, q, w, ref.positions[k], ref.quaternions[k], ref.wrenches[k], outcome,
-                   self.reward_params, None if success is None else bool(success))
+                   self.reward_params, success)
         return obs, r, outcome is not None, False, info
 
     def _observe(self) -> tuple[NDArray[np.float32], tuple[NDArray, NDArray, NDArray], int]:

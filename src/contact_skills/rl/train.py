@@ -65,6 +65,7 @@ from contact_skills.dmp import ContactDMP
 from contact_skills.interruption import InterruptedAtRest
 from contact_skills.persistence import atomic_write, load_dmp, save_dmp, write_text
 from contact_skills.rl.env import DEFAULT_POLICY_PERIOD, ContactSkillEnv, resolve_dmp
+from contact_skills.runtime.executor import process_tree_cpu_seconds
 from contact_skills.runtime.task import Task, get_task
 
 __all__ = ["BETWEEN_EPISODES", "EnvFactory", "RunInfo", "SeedRun", "TrainingInterrupted", "train",
@@ -290,7 +291,7 @@ def train(task: str | Task | None = None, dmp: ContactDMP | int | None = None, *
 
     from contact_skills.rl.sac import OverlappedTraining, torch_threads
 
-    t_start, cpu_start = time.perf_counter(), _cpu_seconds()
+    t_start, cpu_start = time.perf_counter(), process_tree_cpu_seconds()
     if (robot is None) != (robot_env is None):
         raise ValueError("training on a robot needs both its environment and its settings")
     config, run_dir, manifest, run_id = _resolve_run(
@@ -374,17 +375,7 @@ def train(task: str | Task | None = None, dmp: ContactDMP | int | None = None, *
     finally:
         venv.close()  # joins the environments' processes, so that their CPU time counts
         if store is not None:
-            store.add_training_cpu(run_id, _cpu_seconds() - cpu_start)
-
-
-def _cpu_seconds() -> float:
-    """CPU-seconds (user and system) of this process and of its children that have ended: a
-    training's learner and, once the vectorised environment's ``close`` has joined them, its
-    environment processes."""
-    import resource
-
-    return sum(u.ru_utime + u.ru_stime for u in (resource.getrusage(resource.RUSAGE_SELF),
-                                                 resource.getrusage(resource.RUSAGE_CHILDREN)))
+            store.add_training_cpu(run_id, process_tree_cpu_seconds() - cpu_start)
 
 
 def _warm_up(model) -> None:

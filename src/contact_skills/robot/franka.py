@@ -413,9 +413,9 @@ STREAM_ERRORS: frozenset[str] = frozenset({
 arm's situation. When the host misses cycles the robot extrapolates the missed commands, and
 libfranka warns that such drops "could trigger discontinuity errors even when your source
 signals conform with the interface specification" (``docs/overview.rst``); 20 lost in a row stop
-the motion with ``communication_constraints_violation``. franka-sim reproduces both: a 15 ms
-stall of the host in the middle of a 40 degree wrist move stopped it with one of the two
-discontinuities in every one of 6 tries here."""
+the motion with ``communication_constraints_violation``. franka-sim reproduces the
+discontinuities when the host stalls in the middle of a joint move
+(``tests/test_franka_backend.py``, the stalled joint move)."""
 
 
 def joint_move_duration(q0: ArrayLike, q1: ArrayLike, robot: str, speed: float) -> float:

@@ -39,7 +39,8 @@ from dataclasses import dataclass
 from typing import Generic, TypeVar
 
 __all__ = ["ENGINES", "CpuUse", "Executor", "MeteredExecutor", "ProcessExecutor",
-           "SerialExecutor", "count_reused", "executor_for", "make_executor"]
+           "SerialExecutor", "count_reused", "executor_for", "make_executor",
+           "process_tree_cpu_seconds"]
 
 ENGINES = ("processes", "ray")
 """The names :func:`make_executor` knows: local worker processes, or Ray tasks."""
@@ -133,6 +134,16 @@ class ProcessExecutor(Executor):
         for process in list((getattr(pool, "_processes", None) or {}).values()):
             process.terminate()
         pool.shutdown(wait=True, cancel_futures=True)
+
+
+def process_tree_cpu_seconds() -> float:
+    """CPU-seconds (user and system) of this process, all its threads, and of its children
+    that have ended and been waited for: a training's learner and, once its vectorised
+    environment's ``close`` has joined them, its environment processes."""
+    import resource
+
+    return sum(u.ru_utime + u.ru_stime for u in (resource.getrusage(resource.RUSAGE_SELF),
+                                                 resource.getrusage(resource.RUSAGE_CHILDREN)))
 
 
 def count_reused(executor: int | Executor, figures: Iterable[float | None]) -> None:
