@@ -952,12 +952,3 @@ class SimulatedPanda(Robot):
     @property
     def error(self) -> str | None:
         return self._error
-
-    @property
-    def tcp_in_flange(self) -> tuple[np.ndarray, np.ndarray]:
-        """TCP pose in the flange frame F (the sensor and tool stack), ``(p, q)``."""
-        b = np.zeros(_B_N)
-        b[_X_R : _X_R + 9] = self._c[_C_TR : _C_TR + 9]
-        _mat_to_quat(b, _X_R, _X_Q)
-        p = self._c[_C_TP : _C_TP + 3] - np.array([0.0, 0.0, panda.PANDA_FLANGE_D])
-        return p, b[_X_Q : _X_Q + 4].copy()
