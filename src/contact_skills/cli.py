@@ -1200,7 +1200,7 @@ class _StageBars:
 @app.command()
 def reproduce(
     quick: Annotated[bool, typer.Option(
-        "--quick", help="Smaller trial counts and training budget (about 5 min on 2 cores); "
+        "--quick", help="Smaller trial counts and training budget (a few minutes on 2 cores); "
         "the report says so.")] = False,
     paper: Annotated[bool, typer.Option(
         "--paper", help="The paper's counts and nothing beyond: one demonstration, one SAC "

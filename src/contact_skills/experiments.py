@@ -242,8 +242,9 @@ class Settings:
 
     @property
     def checkpoint_every(self) -> int:
-        """SAC steps between checkpoints: 5,000 (about 2 minutes of training), fewer for short
-        runs so that an interrupted one loses at most a quarter."""
+        """SAC steps between checkpoints: 5,000 (8 per 40,000-step training, the points the
+        checkpoint is chosen from), fewer for short runs so that an interrupted one loses at most
+        a quarter."""
         return max(250, min(5_000, self.sac_steps // 4))
 
 
