@@ -607,3 +607,20 @@ def test_reproduce_s_sac_peg_flag_sets_the_peg_training(db, tmp_path, monkeypatc
     run("reproduce", *flags, "--out", tmp_path / "out", "--db", db)
     assert seen["settings"].sac_peg is peg
     assert seen["settings"].paper is ("--paper" in flags)
+    assert seen["settings"].concurrent_trainings == 1
+
+
+def test_reproduce_s_concurrent_trainings_reach_the_run_and_must_be_positive(db, tmp_path,
+                                                                            monkeypatch):
+    import contact_skills.experiments as experiments
+
+    seen = {}
+    monkeypatch.setattr(experiments, "reproduce",
+                        lambda db_path, out, *, settings, **kw: seen.setdefault("s", settings)
+                        and out / "report.md")
+    run("reproduce", "--paper", "--concurrent-trainings", "3", "--out", tmp_path / "o",
+        "--db", db)
+    assert seen["s"].concurrent_trainings == 3 and seen["s"].paper
+    fail("reproduce", "--concurrent-trainings", "0", "--db", db,
+         words=("--concurrent-trainings", "greater than or equal to 1"))
+    assert not db.exists()

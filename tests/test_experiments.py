@@ -3,6 +3,7 @@ store when repeated (slow)."""
 
 import json
 import re
+from pathlib import Path
 
 import pytest
 
@@ -441,6 +442,145 @@ def test_sac_seeds_that_would_train_on_the_judged_trials_are_refused_up_front():
     assert Settings.of_mode() == Settings() and Settings.of_mode(quick=True).quick
     with pytest.raises(ValueError, match="one of quick and paper"):
         Settings.of_mode(quick=True, paper=True)
+
+
+def test_trainings_run_at_once_count_as_that_many_chains():
+    """Two trainings at once (150 CPU-s in all, 50 of them stored with a reused run): half of it
+    on two cores or more, all of it on one; the total takes them as two jobs of 75."""
+    from contact_skills.experiments import _background_cpu, _cpu_summary
+    from contact_skills.runtime.executor import CpuUse
+
+    row = _background_cpu(100.0, [50.0], chains=2)
+    assert row["predicted"] == {"1": 150.0, "2": 75.0, "8": 75.0, "32": 75.0}
+    assert row["longest_job"] == 75.0
+    total = _cpu_summary(CpuUse(own=4.0, jobs=20.0, elsewhere=20.0, longest=3.0, n_jobs=10),
+                         100.0, [50.0], chains=2)
+    assert total["jobs"] == 12 and total["longest_job"] == 75.0
+    assert total["predicted"]["32"] == pytest.approx(4.0 + 75.0)
+    assert total["predicted"]["1"] == pytest.approx(4.0 + 20.0 + 150.0)
+
+
+def test_concurrent_trainings_below_one_are_refused():
+    with pytest.raises(ValueError, match="concurrent_trainings must be at least 1, got 0"):
+        Settings(concurrent_trainings=0)
+    with pytest.raises(ValueError, match="got -1"):
+        Settings.quick_mode(concurrent_trainings=-1)
+
+
+TWO_TRAININGS = Settings.quick_mode(demo_seeds=(0,), peg_basis=(100,), sac_steps=150,
+                                    sac_seeds=(1, 11))
+
+
+@pytest.fixture(scope="module")
+def dmp_store(tmp_path_factory):
+    """A store with :data:`TWO_TRAININGS`' demonstrations and DMPs, and their stage's dict."""
+    from contact_skills.experiments import stage_dmps
+    from contact_skills.store import Store
+
+    db = tmp_path_factory.mktemp("dmps") / "dmps.db"
+    with Store(db) as store:
+        return db, stage_dmps(store, TWO_TRAININGS)
+
+
+def _background(dmp_store, tmp_path, settings, name):
+    """:class:`BackgroundTraining` on a copy of ``dmp_store``, its progress calls collected."""
+    import shutil
+
+    db = tmp_path / f"{name}.db"
+    shutil.copyfile(dmp_store[0], db)
+    seen = []
+    return db, BackgroundTraining(db, dmp_store[1], settings, tmp_path / f"runs-{name}",
+                                  lambda *call: seen.append(call)), seen
+
+
+def _curves(db):
+    from contact_skills.store import Store
+
+    with Store(db) as store:
+        return {r["config"]["seed"]: (r["status"], store.learning_curve(r["id"]))
+                for r in store.list_training_runs()}
+
+
+def test_trainings_run_at_once_store_what_they_store_one_after_the_other(dmp_store, tmp_path):
+    """Two trainings at once, each in a process of its own: the same runs, episode for episode,
+    as one after the other in the background process; the steps they report reach the total."""
+    from dataclasses import replace
+
+    curves = {}
+    for k in (1, 2):
+        db, training, seen = _background(dmp_store, tmp_path,
+                                         replace(TWO_TRAININGS, concurrent_trainings=k), f"k{k}")
+        with training:
+            training.wait()
+        assert training.chains == k
+        curves[k] = _curves(db)
+        labels = {f"in the background: SAC training on adhesive-strip, seed {s} (env steps)"
+                  for s in (1, 11)}
+        assert {label for label, done, total in seen if done == total == 150} == labels
+        assert {label for label, done, total in seen if 0 < done < total} == labels
+    assert set(curves[1]) == set(curves[2]) == {1, 11}
+    for seed in (1, 11):
+        (status1, one), (status2, two) = curves[1][seed], curves[2][seed]
+        assert status1 == status2 == "finished" and len(one["ret"]) >= 1
+        for key in one:
+            assert one[key] == pytest.approx(two[key]), (seed, key)
+
+
+def _descendants(pid):
+    """The processes below ``pid`` (Linux's ``/proc``)."""
+    parents = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:  # ended while listed
+            continue
+        parents.setdefault(int(fields[1]), []).append(int(stat.parent.name))
+    found, todo = set(), [pid]
+    while todo:
+        children = parents.get(todo.pop(), [])
+        found.update(children)
+        todo += children
+    return found
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="lists processes in /proc")
+def test_closing_stops_trainings_that_run_at_once(dmp_store, tmp_path):
+    """Leaving the block (an error, Ctrl-C) while two trainings run in processes of their own
+    ends every one of those processes (learners and environments), instead of leaving them
+    training on their own; the runs stay resumable (not 'finished')."""
+    import contextlib
+    import os
+    import signal
+    import time
+    from dataclasses import replace
+
+    settings = replace(TWO_TRAININGS, sac_steps=20_000, concurrent_trainings=2)
+    db, training, seen = _background(dmp_store, tmp_path, settings, "stop")
+    with training:
+        deadline = time.monotonic() + 180
+        while len({label for label, done, _ in seen if done > 0}) < 2:
+            assert time.monotonic() < deadline, seen
+            time.sleep(0.5)
+        below = _descendants(training._process.pid)
+        assert len(below) >= 4  # two learners and their environments, at least
+    deadline = time.monotonic() + 15
+
+    def alive(pid):
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+
+    try:
+        while any(alive(pid) for pid in below):
+            assert time.monotonic() < deadline, [pid for pid in below if alive(pid)]
+            time.sleep(0.2)
+    finally:  # a failure must not leave trainings running on their own
+        for pid in below:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
+    assert {status for status, _ in _curves(db).values()} <= {"running", "interrupted"}
 
 
 def test_a_background_training_counts_as_one_more_job_of_the_total():

@@ -1216,6 +1216,10 @@ def reproduce(
         "run it at the peg's offsets beside the peg's baselines (default: in full mode "
         "only).")] = None,
     workers: Annotated[int, typer.Option("--workers", min=1, help="Worker processes.")] = 2,
+    concurrent_trainings: Annotated[int, typer.Option(
+        "--concurrent-trainings", min=1, help="SAC trainings run at once, each a process of "
+        "its own using about one core, beside the trial stages' workers (default 1: one after "
+        "the other).")] = 1,
     executor: Engine = "processes",
     ray_address: RayAddress = None,
     db: Db = DEFAULT_DB,
@@ -1231,8 +1235,9 @@ def reproduce(
 
     if quick and paper:
         raise typer.BadParameter("choose one of --quick and --paper", param_hint="'--paper'")
-    overrides: dict[str, Any] = {} if sac_seeds is None else {
-        "sac_seeds": tuple(_parse_seeds(sac_seeds, "'--sac-seeds'"))}
+    overrides: dict[str, Any] = {"concurrent_trainings": concurrent_trainings}
+    if sac_seeds is not None:
+        overrides["sac_seeds"] = tuple(_parse_seeds(sac_seeds, "'--sac-seeds'"))
     if sac_peg is not None:
         overrides["sac_peg"] = sac_peg
     settings = Settings.of_mode(quick, paper, **overrides)

@@ -169,6 +169,13 @@ class Settings:
     baseline_demos
         On how many of the demonstrations (the first ones) the baselines run on the test
         trials; ``None``: all of them, like every other row.
+    concurrent_trainings
+        SAC trainings run at once (:class:`BackgroundTraining`), each in a process of its own.
+        A training is one serial learner beside its environment's process, about one core, so
+        1 (one after the other) leaves the other cores to the trial stages that run beside it
+        on a small machine; on a machine with cores to spare, more shorten full mode, whose 30
+        trainings otherwise run in series. The results are the same: a training draws only
+        its own seeds.
     """
 
     quick: bool = False
@@ -192,6 +199,7 @@ class Settings:
     baseline_tasks: tuple[str, ...] = ("adhesive-strip", "peg-in-hole")
     peg_offsets: tuple[float, ...] = (0.0, 0.0005, 0.001, 0.002)
     baseline_demos: int | None = None
+    concurrent_trainings: int = 1
 
     @classmethod
     def quick_mode(cls, **overrides: Any) -> Settings:
@@ -239,6 +247,11 @@ class Settings:
         if not seeds or len(set(seeds)) != len(seeds) or reserved & set(seeds):
             raise ValueError(f"SAC's training seeds {seeds} must be given, distinct, and differ "
                              f"from the test and validation seeds {sorted(reserved)}")
+
+    def __post_init__(self) -> None:
+        if self.concurrent_trainings < 1:
+            raise ValueError(f"concurrent_trainings must be at least 1, got "
+                             f"{self.concurrent_trainings}")
 
     @property
     def checkpoint_every(self) -> int:
@@ -828,36 +841,85 @@ def _sac_trainings(settings: Settings) -> list[tuple[str, int, SacVariant]]:
             for seed in settings.sac_seeds]
 
 
+@dataclass(frozen=True)
+class _Training:
+    """One training of :func:`_train_all`, as a job: the store by path (a job opens its own
+    connection, in whichever process runs it) and the queue its progress goes to."""
+
+    db: str
+    dmps: dict[str, Any]
+    settings: Settings
+    run_root: str
+    task: str
+    seed: int
+    variant: SacVariant
+    progress: Any  # a queue (a manager's proxy, so that a job in another process can put)
+
+    def run(self) -> None:
+        def progress(label: str, done: int, total: int) -> None:
+            self.progress.put((label, done, total))
+
+        with Store(self.db) as store:
+            _trained_run(store, self.dmps, self.settings, self.task, self.seed,
+                         Path(self.run_root), variant=self.variant, progress=progress)
+
+
 def _train_all(db: str, dmps: dict[str, Any], settings: Settings, run_root: str,
                pipe: Any) -> None:
     """Process target of :class:`BackgroundTraining`: every training of
-    :func:`_sac_trainings` to its end, one after the other, in a store connection of its own.
-    Sends ``("progress", (label, done, total))`` as they advance, then ``("ok", (CPU-seconds,
-    reused))`` or ``("error", traceback)``, on the pipe: ``reused`` holds, per training whose run
-    the store had already, the CPU-seconds stored with it (``None``: trained before they were
-    kept)."""
+    :func:`_sac_trainings` to its end, ``settings.concurrent_trainings`` at a time (each in a
+    process of its own; one: in this process, one after the other), each in a store connection
+    of its own. A thread passes their progress on as ``("progress", (label, done, total))`` on
+    the pipe; at the end it sends ``("ok", (CPU-seconds, reused))`` or ``("error",
+    traceback)``: ``reused`` holds, per training whose run the store had already, the
+    CPU-seconds stored with it (``None``: trained before they were kept)."""
+    import multiprocessing
+    import signal
+    import threading
     import traceback
 
     from contact_skills.runtime.executor import process_tree_cpu_seconds
 
-    def progress(label: str, done: int, total: int) -> None:
-        pipe.send(("progress", (label, done, total)))
+    def interrupt(*_: object) -> None:
+        raise KeyboardInterrupt
+
+    # BackgroundTraining.close terminates this process: leave through the executor's exit, which
+    # ends the trainings' processes, instead of dying with them still training
+    signal.signal(signal.SIGTERM, interrupt)
+    lock = threading.Lock()
+
+    def send(message: tuple[str, Any]) -> None:
+        with lock:  # a connection is not safe for two threads sending at once
+            pipe.send(message)
+
+    def relay(queue: Any) -> None:
+        while (item := queue.get()) is not None:
+            send(("progress", item))
 
     try:
-        reused: list[float | None] = []
-        with Store(db) as store:
-            for task, seed, variant in _sac_trainings(settings):
-                run = _find_run(store, task, _sac_dmp(dmps, settings, task), settings, seed,
-                                variant)
-                if run is not None:
-                    reused.append(run["cpu_seconds"])
-                _trained_run(store, dmps, settings, task, seed, Path(run_root), variant=variant,
-                             progress=progress)
-        pipe.send(("ok", (process_tree_cpu_seconds(), reused)))
+        with multiprocessing.Manager() as manager:
+            queue = manager.Queue()
+            jobs = [_Training(db, dmps, settings, run_root, task, seed, variant, queue)
+                    for task, seed, variant in _sac_trainings(settings)]
+            with Store(db) as store:
+                found = [_find_run(store, j.task, _sac_dmp(dmps, settings, j.task), settings,
+                                   j.seed, j.variant) for j in jobs]
+            reused = [run["cpu_seconds"] for run in found if run is not None]
+            relaying = threading.Thread(target=relay, args=(queue,), daemon=True,
+                                        name="sac-training-progress")
+            relaying.start()
+            try:
+                with make_executor(settings.concurrent_trainings) as engine:
+                    for _ in engine.imap_unordered(_Training.run, jobs):
+                        pass
+            finally:
+                queue.put(None)
+                relaying.join(10)
+        send(("ok", (process_tree_cpu_seconds(), reused)))
     except KeyboardInterrupt:
-        pipe.send(("error", "interrupted"))
+        send(("error", "interrupted"))
     except BaseException:
-        pipe.send(("error", traceback.format_exc()))
+        send(("error", traceback.format_exc()))
 
 
 class BackgroundTraining:
@@ -866,7 +928,8 @@ class BackgroundTraining:
     stage and the offset sweep) instead of after them: a training is one serial learner, which
     otherwise left the other cores idle for its whole length (issue 15). They write to the
     store as any training does (SQLite in WAL mode); :func:`stage_sac` then finds them finished
-    and only chooses and evaluates the checkpoints. Results are those of the serial order: a
+    and only chooses and evaluates the checkpoints. ``settings.concurrent_trainings`` of them
+    run at once, each in a process of its own. Results are those of the serial order: a
     training draws only its own seeds.
 
     A thread of this process relays the trainings' progress to ``progress`` (their labels
@@ -904,6 +967,8 @@ class BackgroundTraining:
         self.reused: list[float | None] = []
         """Per training resumed or taken from the store: the CPU-seconds stored with its run
         (``None``: not stored), after :meth:`wait`."""
+        self.chains = max(1, min(settings.concurrent_trainings, len(_sac_trainings(settings))))
+        """Trainings that run at once: ``concurrent_trainings``, at most their number."""
 
     def _relay_progress(self, receiver: Any, progress: Progress) -> None:
         """Pass the process's progress on until its outcome (or its end) arrives."""
@@ -1278,7 +1343,8 @@ def reproduce(db: str | Path, out_dir: str | Path, quick: bool = False, workers:
             timed("waiting for the SAC training", training.wait)
         background = "SAC training (in the background from the DMPs on)"
         timings[background] = training.wall_seconds
-        cpu[background] = _background_cpu(training.cpu_seconds, training.reused)
+        cpu[background] = _background_cpu(training.cpu_seconds, training.reused,
+                                          training.chains)
         sac = timed("SAC", lambda: stage_sac(store, dmps, settings, out / "runs", **kw))
         sweep = timed("offset sweep",
                       lambda: stage_offset_sweep(store, dmps, sac, settings, **kw))
@@ -1290,7 +1356,7 @@ def reproduce(db: str | Path, out_dir: str | Path, quick: bool = False, workers:
                    "knobs": [asdict(k) for k in KNOBS], "timings": timings, "cpu": cpu}
         figures = timed("figures", lambda: _figures(store, results, settings, out))
     timings["total"] = time.perf_counter() - t_all
-    cpu["total"] = _cpu_summary(whole, training.cpu_seconds, training.reused)
+    cpu["total"] = _cpu_summary(whole, training.cpu_seconds, training.reused, training.chains)
     results["figures"] = figures
     (out / "results.json").write_text(json.dumps(results, indent=1, default=_json_default))
     return report.write_report(results, out)
@@ -1301,18 +1367,21 @@ PREDICT_CORES = (1, 2, 8, 32)
 
 
 def _cpu_summary(use: CpuUse, beside: float = 0.0,
-                 beside_reused: Sequence[float | None] = ()) -> dict[str, float]:
+                 beside_reused: Sequence[float | None] = (), chains: int = 1
+                 ) -> dict[str, float]:
     """A stage's CPU-seconds as the report gives them: in all (this process and the workers),
     in executor jobs (what more cores share), the longest job, the stored CPU-seconds of the
     trials reused from the store (and how many had none stored), and the predicted wall seconds
     of the stage from scratch on each of :data:`PREDICT_CORES` cores. ``beside``: the
-    CPU-seconds of a serial process that ran beside it (:class:`BackgroundTraining`), counted as
-    one more job, with ``beside_reused`` the stored CPU-seconds of the trainings it took from
-    the store (:attr:`BackgroundTraining.reused`), a part of that job."""
+    CPU-seconds of the trainings that ran beside it (:class:`BackgroundTraining`), counted as
+    ``chains`` more jobs (the trainings run at once, each chain an equal share), with
+    ``beside_reused`` the stored CPU-seconds of the trainings it took from the store
+    (:attr:`BackgroundTraining.reused`), a part of them."""
     if beside or beside_reused:
         known = [float(f) for f in beside_reused if f is not None]
         use = replace(use, jobs=use.jobs + beside, elsewhere=use.elsewhere + beside,
-                      longest=max(use.longest, beside + sum(known)), n_jobs=use.n_jobs + 1,
+                      longest=max(use.longest, (beside + sum(known)) / chains),
+                      n_jobs=use.n_jobs + chains,
                       reused=use.reused + sum(known), n_reused=use.n_reused + len(beside_reused),
                       n_unknown=use.n_unknown + len(beside_reused) - len(known))
     return {"cpu_seconds": use.total, "job_seconds": use.jobs, "serial_seconds": use.serial,
@@ -1321,15 +1390,18 @@ def _cpu_summary(use: CpuUse, beside: float = 0.0,
             "predicted": {str(n): use.predict(n) for n in PREDICT_CORES}}
 
 
-def _background_cpu(seconds: float, reused: Sequence[float | None] = ()) -> dict[str, float]:
-    """The report's CPU entry of :class:`BackgroundTraining`: serial, whatever the cores, its
-    prediction the CPU-seconds spent now plus those stored with the trainings it reused."""
+def _background_cpu(seconds: float, reused: Sequence[float | None] = (),
+                    chains: int = 1) -> dict[str, float]:
+    """The report's CPU entry of :class:`BackgroundTraining`: ``chains`` serial chains of
+    trainings (those run at once), its prediction on ``n`` cores the CPU-seconds spent now plus
+    those stored with the trainings it reused, shared by ``min(chains, n)`` (the trainings taken
+    as alike: a lower estimate)."""
     known = [float(f) for f in reused if f is not None]
     whole = seconds + sum(known)
     return {"cpu_seconds": seconds, "job_seconds": 0.0, "serial_seconds": seconds,
-            "longest_job": whole, "jobs": 0, "reused_seconds": sum(known),
+            "longest_job": whole / chains, "jobs": 0, "reused_seconds": sum(known),
             "reused_jobs": len(reused), "unknown_jobs": len(reused) - len(known),
-            "predicted": {str(n): whole for n in PREDICT_CORES}}
+            "predicted": {str(n): whole / min(chains, n) for n in PREDICT_CORES}}
 
 
 def _json_default(o: Any) -> Any:
