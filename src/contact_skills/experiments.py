@@ -873,18 +873,19 @@ def _train_all(db: str, dmps: dict[str, Any], settings: Settings, run_root: str,
     the pipe; at the end it sends ``("ok", (CPU-seconds, reused))`` or ``("error",
     traceback)``: ``reused`` holds, per training whose run the store had already, the
     CPU-seconds stored with it (``None``: trained before they were kept)."""
-    import multiprocessing
     import signal
     import threading
     import traceback
+    from multiprocessing.managers import SyncManager
 
-    from contact_skills.runtime.executor import process_tree_cpu_seconds
+    from contact_skills.runtime.executor import default_sigterm, process_tree_cpu_seconds
 
     def interrupt(*_: object) -> None:
         raise KeyboardInterrupt
 
     # BackgroundTraining.close terminates this process: leave through the executor's exit, which
-    # ends the trainings' processes, instead of dying with them still training
+    # ends the trainings' processes, instead of dying with them still training (the processes
+    # started here take the default back, so that they end when they are terminated)
     signal.signal(signal.SIGTERM, interrupt)
     lock = threading.Lock()
 
@@ -897,7 +898,9 @@ def _train_all(db: str, dmps: dict[str, Any], settings: Settings, run_root: str,
             send(("progress", item))
 
     try:
-        with multiprocessing.Manager() as manager:
+        manager = SyncManager()
+        manager.start(default_sigterm)
+        with manager:
             queue = manager.Queue()
             jobs = [_Training(db, dmps, settings, run_root, task, seed, variant, queue)
                     for task, seed, variant in _sac_trainings(settings)]

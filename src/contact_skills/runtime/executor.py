@@ -40,7 +40,7 @@ from typing import Generic, TypeVar
 
 __all__ = ["ENGINES", "CpuUse", "Executor", "MeteredExecutor", "ProcessExecutor",
            "SerialExecutor", "count_reused", "executor_for", "make_executor",
-           "process_tree_cpu_seconds"]
+           "default_sigterm", "process_tree_cpu_seconds"]
 
 ENGINES = ("processes", "ray")
 """The names :func:`make_executor` knows: local worker processes, or Ray tasks."""
@@ -154,10 +154,18 @@ def count_reused(executor: int | Executor, figures: Iterable[float | None]) -> N
         executor.count_reused(figures)
 
 
+def default_sigterm() -> None:
+    """Let SIGTERM end this process at once, whatever handler the process it was forked from had
+    (a fork inherits them): for helper processes that their parent ends with ``terminate``."""
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def _ignore_sigint() -> None:
     """A pool worker's start: Ctrl-C reaches the whole process group, and an idle worker has
-    nothing to stop (its traceback would only clutter the terminal); the parent ends it."""
+    nothing to stop (its traceback would only clutter the terminal); the parent ends it, with
+    SIGTERM at once (:meth:`ProcessExecutor._end_workers`, :func:`default_sigterm`)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    default_sigterm()
 
 
 @dataclass(frozen=True)
