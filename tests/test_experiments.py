@@ -567,10 +567,10 @@ def test_closing_stops_trainings_that_run_at_once(dmp_store, tmp_path):
 
     def alive(pid):
         try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
+            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:  # gone (also between a check and the read)
             return False
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+        return state != "Z"
 
     try:
         while any(alive(pid) for pid in below):
