@@ -24,7 +24,6 @@ from rdt_process import CPF, CPT, rdt_sensor
 from typer.testing import CliRunner
 
 from contact_skills.cli import app
-
 from contact_skills.demonstration import Demonstration
 from contact_skills.dmp import ContactDMP
 from contact_skills.profiles import minimum_jerk
@@ -226,6 +225,19 @@ def test_a_skill_rides_out_cycles_the_host_missed(franka_sim, path):
     pytest.skip("franka-sim missed no cycle in 3 stalled moves on this loaded machine")
 
 
+def test_a_motion_the_robot_stopped_for_lost_commands_stores_them(franka_sim):
+    """A stall of 60 of the robot's cycles in a motion: the robot stops it after 20 lost in a
+    row (communication_constraints_violation), whose states never arrive; the timing counts
+    them (issue 28: such an episode stored 0 lost cycles)."""
+    config = FrankaConfig("127.0.0.1", tcp_pos=TCP, realtime=False)
+    with StalledFR3(config, at=300, cycles=60) as robot:
+        s = robot.reset(PANDA_Q_REST)
+        ramp(robot, s.p.copy(), s.q.copy(), [0.02, 0.0, 0.0], 800)
+        assert robot.error == "communication_constraints_violation", robot.error_message
+        timing = robot.log.timing()
+    assert timing["lost_cycles"] >= 20 and timing["longest_lost_run"] >= 20
+
+
 class JointStallFR3(FR3Robot):
     """An FR3 whose host stalls ``ms`` milliseconds once, before the ``at``-th command of the
     next joint move after :meth:`arm`: at 300 of a 40 degree wrist move, near its peak
@@ -339,9 +351,9 @@ def test_the_garbage_collector_waits_while_the_arm_moves(franka_sim):
         s = robot.reset(PANDA_Q_REST)
         assert gc.isenabled()
         robot.command(s.p.copy(), s.q.copy())
-        assert not gc.isenabled()
+        assert not gc.isenabled() and gc.get_freeze_count() > 0  # nor does a forced one walk
         robot.finish()
-        assert gc.isenabled()
+        assert gc.isenabled() and gc.get_freeze_count() == 0
         gc.disable()  # a caller's own choice is left alone
         try:
             robot.command(s.p.copy(), s.q.copy())

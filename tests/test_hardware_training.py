@@ -106,7 +106,8 @@ def test_sac_trains_on_the_robot_through_a_reflex(franka_sim, tmp_path):
 _SIGINT_AT = """
 import os, signal
 from contact_skills.robot.franka_backend import FrankaRobot
-begin, command, seen = FrankaRobot._begin_motion, FrankaRobot.command, {"motions": 0, "cycles": 0}
+begin, command, write_read = FrankaRobot._begin_motion, FrankaRobot.command, FrankaRobot._write_read
+seen = {"motions": 0, "cycles": 0, "after": None}
 def counted_begin(self):
     seen["motions"], seen["cycles"] = seen["motions"] + 1, 0
     begin(self)
@@ -114,24 +115,34 @@ def counted_command(self, p, q):
     seen["cycles"] += 1
     if (seen["motions"], seen["cycles"]) == (MOTION, CYCLE):
         os.kill(os.getpid(), signal.SIGINT)
+        seen["after"] = 0
     command(self, p, q)
+def counted_write_read(self, *args, **kwargs):
+    if seen["after"] is not None:
+        seen["after"] += 1
+        if seen["after"] == AGAIN:
+            os.kill(os.getpid(), signal.SIGINT)
+    return write_read(self, *args, **kwargs)
 FrankaRobot._begin_motion, FrankaRobot.command = counted_begin, counted_command
+FrankaRobot._write_read = counted_write_read
 from contact_skills.cli import app
 app()
 """
 
 
 def _sigint_mid_motion(args: list[str], motion: int = 3, cycle: int = 300,
-                       timeout: float = 180.0) -> subprocess.CompletedProcess:
+                       again: int = 0, timeout: float = 180.0) -> subprocess.CompletedProcess:
     """Run the CLI with ``args`` in a subprocess that receives SIGINT, as from Ctrl-C, at the
-    ``cycle``-th command of its ``motion``-th Cartesian motion (an episode's skill).
+    ``cycle``-th command of its ``motion``-th Cartesian motion (an episode's skill), and with
+    ``again`` > 0 once more at the ``again``-th cycle after it (while the arm brakes).
 
     The process signals itself from a wrapper of the backend's command (:data:`_SIGINT_AT`), so
     the signal lands in that motion whatever the machine's speed: timed from outside by the
     episodes' rows, it missed the motion now and then (franka-sim ran 1,000 cycles in 2.8 to
     9 s here, and the arm settles at rest in 0.5 to 1.2 s)."""
     env = {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", "")}
-    code = _SIGINT_AT.replace("MOTION", str(motion)).replace("CYCLE", str(cycle))
+    code = (_SIGINT_AT.replace("MOTION", str(motion)).replace("CYCLE", str(cycle))
+            .replace("AGAIN", str(again)))
     proc = subprocess.Popen([sys.executable, "-c", code, *args], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -190,6 +201,28 @@ def test_ctrl_c_during_execute_on_the_robot_brakes_to_rest_and_keeps_the_episode
     _assert_no_fci_error()
 
 
+def test_a_second_ctrl_c_while_the_arm_brakes_ends_at_rest_without_a_reflex(franka_sim,
+                                                                            tmp_path):
+    """Ctrl-C twice, the second 100 cycles into the brake the first started (a skill at
+    20 mm/s brakes for about 300): the brake runs to rest, nothing more is stored, one line
+    says so, and the simulator saw no FCI error (issue 28: a second Ctrl-C used to cut the
+    brake short and restart it from the commands before it, a step back into a reflex)."""
+    dmp_id, db = _skill_at_ready(tmp_path, 1.0)
+    args = ["execute", "--dmp", dmp_id, "--stiffness", "600,13", "--trials", "5",
+            "--robot", "fr3:127.0.0.1", "--ft", "robot", "--no-realtime", "--tcp", "0,0,0.1",
+            "--db", db, "--condition", "twice"]
+    result = _sigint_mid_motion(args, again=100)
+    assert result.returncode == 130, result.stderr
+    errors = [line for line in result.stderr.splitlines() if line.startswith("error:")]
+    assert len(errors) == 1 and "Traceback" not in result.stderr, result.stderr
+    assert errors[0].startswith("error: interrupted twice (Ctrl-C): the arm is at rest; "
+                                "2 episode(s) stored"), errors
+    with Store(db) as store:
+        kept = [store.get_episode(r["id"]) for r in store.list_episodes()]
+    assert [(e.outcome, e.metadata["condition"]) for e in kept] == [("finished", "twice")] * 2
+    _assert_no_fci_error()
+
+
 def test_ctrl_c_during_train_on_the_robot_writes_a_checkpoint_and_it_resumes(franka_sim,
                                                                              tmp_path):
     from typer.testing import CliRunner
@@ -199,8 +232,8 @@ def test_ctrl_c_during_train_on_the_robot_writes_a_checkpoint_and_it_resumes(fra
     dmp_id, db = _skill_at_ready(tmp_path, 1.0)
     run_dir = tmp_path / "run"
     robot = ["--robot", "fr3:127.0.0.1", "--ft", "robot", "--no-realtime", "--tcp", "0,0,0.1"]
-    args = ["train", "--dmp", dmp_id, "--steps", "30", *robot, "--run-dir", str(run_dir),
-            "--db", db, "--json"]  # --json: no line per episode, only the interruption's
+    args = ["train", "--dmp", dmp_id, "--steps", "30", "--checkpoint-every", "50", *robot,
+            "--run-dir", str(run_dir), "--db", db, "--json"]  # --json: only Ctrl-C's line
     result = _sigint_mid_motion(args)
     assert "--resume 1" in _one_error_line(result) and result.stdout == ""
     episodes = _assert_stopped_smoothly(db, TRAINING_CONDITION)
@@ -216,20 +249,39 @@ def test_ctrl_c_during_train_on_the_robot_writes_a_checkpoint_and_it_resumes(fra
     manifest = json.loads(Path(checkpoint["path"]).with_suffix(".json").read_text())
     assert manifest["step"] == checkpoint["step"] and len(manifest["curve"]) == 2
     _assert_no_fci_error()
-    # --resume continues the run from that checkpoint, with the same robot settings only
+    assert run["config"]["robot"] == {"robot": "fr3:127.0.0.1", "ft": "robot",
+                                      "tcp": [0.0, 0.0, 0.1], "workspace": None,
+                                      "max_force": None, "realtime": False}
+    # --resume continues the run from that checkpoint with the run's own settings (robot,
+    # sensor, TCP, box, force limit, real-time, checkpoint interval); an option given again
+    # must agree, and one that contradicts them is named
     other = CliRunner().invoke(app, ["train", "--resume", "1", *robot, "--max-force", "50",
-                                     "--db", db])  # another TCP would fail the start check
-    assert other.exit_code == 1 and "resume it the same way" in other.output
-    result = CliRunner().invoke(app, ["train", "--resume", "1", *robot, "--db", db, "--json"])
+                                     "--db", db])
+    assert other.exit_code == 1
+    assert ("training run 1 was trained with no --max-force; --max-force 50 contradicts it"
+            in " ".join(other.output.split())), other.output
+    result = CliRunner().invoke(app, ["train", "--resume", "1", "--db", db, "--json"])
     assert result.exit_code == 0, result.output
     out = json.loads(result.stdout)
+    assert out["robot"] == "fr3:127.0.0.1" and out["ft"] == "robot"
     assert out["resumed_from"] == checkpoint["step"] and out["steps"] >= 30
-    assert out["episodes"] == 2 + len(out["episode_ids"]) >= 3
+    assert out["episodes"] == 2 + len(out["episode_ids"]) >= 3  # learnt from: not Ctrl-C's
+    assert out["stored_episodes"] == 3 + len(out["episode_ids"])  # in the store: all
     with Store(db) as store:
         assert store.get_training_run(1)["status"] == "finished"
         resumed = [store.get_episode(i) for i in out["episode_ids"]]
     assert all(e.metadata["info"]["training_run"] == 1 for e in resumed)
     assert [e.trial for e in resumed] == list(range(3, 3 + len(resumed)))  # after the three
+    # the trained policy on the robot: its episode is stored as SAC's, as in simulation
+    result = CliRunner().invoke(app, ["execute", "--dmp", dmp_id, "--policy",
+                                      str(out["checkpoint_id"]), "--trials", "1", *robot,
+                                      "--db", db, "--json"])
+    assert result.exit_code == 0, result.output
+    (episode,) = json.loads(result.stdout)["episode_ids"]
+    with Store(db) as store:
+        stored = store.get_episode(episode)
+    assert stored.metadata["condition"] == "SAC"
+    assert stored.policy_id == out["checkpoint_id"]
 
 
 def test_train_on_the_robot_refuses_a_dmp_the_check_fails_before_connecting(tmp_path):

@@ -12,6 +12,7 @@ from contact_skills.robot.franka import CycleLog
 from contact_skills.robot.loop_timing import (
     CONTROL_BUDGET,
     HISTOGRAM_EDGES_MS,
+    LOST_IN_A_ROW_STOP,
     MAX_LOST_RUN,
     loop_timing,
     timing_checks,
@@ -64,3 +65,34 @@ def test_the_cycle_log_keeps_the_send_times_and_summarises_with_the_same_functio
     assert log.timing() == loop_timing(wall, sent, period, rate)
     with pytest.raises(ValueError, match="too few"):
         timing_checks(CycleLog().timing())
+
+
+def test_the_robots_zero_rate_before_its_loop_runs_is_no_measurement():
+    """libfranka reports a success rate of 0 while no control loop runs (a motion's first
+    states): the minimum is the loop's own (issue 28: a recording stored 0.0)."""
+    wall, sent, period, rate = cycles()
+    rate[:3] = 0.0
+    rate[1000] = 0.97
+    t = loop_timing(wall, sent, period, rate)
+    assert t["min_success_rate"] == pytest.approx(0.97)
+    assert t["mean_success_rate"] == pytest.approx((1996 + 0.97) / 1997)
+
+
+def test_a_stop_for_lost_commands_counts_the_run_no_state_reported():
+    """A motion the robot stopped with communication_constraints_violation ended in 20 lost
+    commands that the log never saw (issue 28: such an episode stored 0 lost cycles)."""
+    log = CycleLog()
+    wall, sent, period, rate = cycles(50)
+    for k in range(50):
+        fs = SimpleNamespace(time=k * 1e-3, q=[0] * 7, dq=[0] * 7, q_d=[0] * 7,
+                             O_T_EE_c=list(np.eye(4).ravel()), O_F_ext_hat_K=[0] * 6,
+                             control_command_success_rate=rate[k])
+        log.append(fs, wall[k], period[k], sent[k])
+    log.stopped("cartesian_motion_generator_velocity_discontinuity")  # no cycles lost by it
+    assert log.timing()["lost_cycles"] == 0
+    log.stopped("communication_constraints_violation")
+    t = log.timing()
+    assert t["lost_cycles"] == LOST_IN_A_ROW_STOP == t["longest_lost_run"]
+    assert not {c.name: c.ok for c in timing_checks(t)}["longest_lost_run"]
+    log.clear()
+    assert log.timing() == {"cycles": 0.0}

@@ -97,10 +97,10 @@ RayAddress = Annotated[str | None, typer.Option(
 RobotOpt = Annotated[str | None, typer.Option(
     "--robot", help="Run on a real robot instead of the simulation: fr3:IP or panda:IP "
     "(see 'Run it on your robot' in the README).")]
-FtOpt = Annotated[str, typer.Option(
+FtOpt = Annotated[str | None, typer.Option(
     "--ft", help="With --robot: the wrench source, netft:IP[:PORT][,cpf=N,cpt=N] (a flange "
     "sensor over RDT) or robot (the robot's own estimate).")]
-TcpOpt = Annotated[str, typer.Option(
+TcpOpt = Annotated[str | None, typer.Option(
     "--tcp", help="With --robot: the TCP in the flange frame 'x,y,z' m.")]
 WorkspaceOpt = Annotated[str | None, typer.Option(
     "--workspace", help="With --robot: the box the TCP must stay in, "
@@ -764,6 +764,7 @@ def _execute_on_robot(dmp_id: int, stiffness: str | None, policy: int | None, n:
             from contact_skills.rl.policy import PolicyStiffness
 
             source = PolicyStiffness(store.get_checkpoint(policy)["path"])
+            condition = "SAC" if condition == "fixed" else condition  # as in simulation
         K0 = [float(k) for k in source.initial(task)]
         verdict = hw.preflight(skill, task, K0, target.kind, force=force)
         episodes: list[int] = []
@@ -781,6 +782,9 @@ def _execute_on_robot(dmp_id: int, stiffness: str | None, policy: int | None, n:
                                        wrench_cutoff=wrench_cutoff or None)
             except InterruptedAtRest:
                 _interrupted(f"{len(episodes)} episode(s) stored ({episodes})")
+            except KeyboardInterrupt:
+                _interrupted(f"{len(episodes)} episode(s) stored ({episodes}), not the one "
+                             "the second Ctrl-C ended", twice=True)
     outcomes = Counter(ep.record.reason or ep.record.outcome.value for ep in runs)
     out = {"robot": robot_text, "ft": ft_text, "dmp": dmp_id, "task": task.name,
            "episodes": n, "episode_ids": episodes, "outcomes": dict(outcomes),
@@ -806,10 +810,10 @@ _RESUME_TRAINING = ("each training run keeps its last checkpoint; 'contact-skill
                     "the runs and 'contact-skills train --resume RUN' continues one")
 
 
-def _interrupted(what: str) -> None:
-    """Ctrl-C on the robot: the arm is at rest and ``what`` was kept; one line, exit 130 (the
-    shell's code for SIGINT)."""
-    _error(f"interrupted (Ctrl-C): the arm is at rest; {what}")
+def _interrupted(what: str, twice: bool = False) -> None:
+    """Ctrl-C on the robot (``twice``: pressed again, which stops without saving more): the arm
+    is at rest and ``what`` was kept; one line, exit 130 (the shell's code for SIGINT)."""
+    _error(f"interrupted{' twice' if twice else ''} (Ctrl-C): the arm is at rest; {what}")
     raise typer.Exit(130)
 
 
@@ -839,8 +843,9 @@ def train(
     run_dir: Annotated[Path | None, typer.Option(
         "--run-dir", help="Directory of the run's files (default runs/<task>-<unix time>).")
     ] = None,
-    checkpoint_every: Annotated[int, typer.Option(
-        "--checkpoint-every", min=1, help="Steps between checkpoints.")] = 5_000,
+    checkpoint_every: Annotated[int | None, typer.Option(
+        "--checkpoint-every", min=1, help="Steps between checkpoints (default 5000; a resumed "
+        "run keeps its own).")] = None,
     policy_period: Annotated[int | None, typer.Option(
         "--policy-period", min=1, help="Control cycles (1 ms) per policy step (default: the "
         "environment's, 100 = 10 Hz).")] = None,
@@ -856,12 +861,15 @@ def train(
         "ran to its end; 'task': only those the task judges successful (a finished failure "
         "scores as terminated).")] = "paper",
     robot: RobotOpt = None,
-    ft: FtOpt = "robot",
-    tcp: TcpOpt = "0,0,0",
+    ft: FtOpt = None,
+    tcp: TcpOpt = None,
     workspace: WorkspaceOpt = None,
     max_force: MaxForceOpt = None,
     force: ForceOpt = False,
-    realtime: RealtimeOpt = True,
+    realtime: Annotated[bool | None, typer.Option(
+        "--realtime/--no-realtime", help="With --robot: require a real-time kernel (default; "
+        "a resumed run keeps its own); --no-realtime for a simulator such as franka-sim.")
+    ] = None,
     db: Db = DEFAULT_DB,
     as_json: Json = False,
 ) -> None:
@@ -869,7 +877,8 @@ def train(
     store; resume with --resume RUN after any interruption, kill -9 included). With --seeds,
     several runs train at once, as worker processes or Ray tasks. With --robot, SAC trains on a
     real robot, the task being the --dmp's: one episode of the DMP per training episode, each
-    stored; Ctrl-C brakes the arm to rest, writes a checkpoint and stops."""
+    stored; Ctrl-C brakes the arm to rest, writes a checkpoint and stops. A resumed run keeps
+    its settings (--robot's included): options given again must agree with them."""
     from contact_skills.rl.train import train as train_run
 
     env_kwargs: dict[str, Any] = {}
@@ -886,6 +895,8 @@ def train(
                                      param_hint=f"'--{name.replace('_', '-')}'")
         if value != "paper":
             env_kwargs[name] = value
+    if robot is None and resume is not None and _robot_settings_of(db, resume):
+        robot = ""  # trained on a robot: resumed there, with the run's settings
     if robot is not None:
         if seeds is not None or envs != 1 or offset_range is not None or executor != "processes":
             raise typer.BadParameter("a robot trains one run in one environment, where it "
@@ -940,24 +951,44 @@ def train(
     _emit(as_json, out, render)
 
 
+def _robot_settings_of(db: Path, run_id: int) -> dict[str, Any] | None:
+    """The robot settings training run ``run_id`` keeps, or None if it trained in simulation."""
+    with _open(db) as store:
+        return store.get_training_run(run_id)["config"].get("robot")
+
+
 def _train_on_robot(dmp: int | None, steps: int, seed: int, resume: int | None,
-                    run_dir: Path | None, checkpoint_every: int, env_kwargs: dict[str, Any],
-                    robot_text: str, ft_text: str, tcp_text: str, workspace: str | None,
-                    max_force: float | None, force: bool, realtime: bool, db: Path,
-                    as_json: bool) -> None:
+                    run_dir: Path | None, checkpoint_every: int | None,
+                    env_kwargs: dict[str, Any], robot_text: str, ft_text: str | None,
+                    tcp_text: str | None, workspace: str | None, max_force: float | None,
+                    force: bool, realtime: bool | None, db: Path, as_json: bool) -> None:
     """``train --robot``: the pre-flight check (unless ``--force``), then SAC on the robot
-    (:mod:`contact_skills.hardware_training`), every episode stored at full rate."""
+    (:mod:`contact_skills.hardware_training`), every episode stored at full rate. A resumed
+    run takes its robot settings from the run (``robot_text`` empty: not given)."""
     from contact_skills import hardware as hw
-    from contact_skills.hardware_training import train_on_robot
+    from contact_skills.hardware_training import (
+        resolve_settings,
+        run_episode_count,
+        train_on_robot,
+    )
     from contact_skills.rl.train import TrainingInterrupted
     from contact_skills.runtime import get_task
 
+    given = {"robot": robot_text or None, "ft": ft_text,
+             "tcp": None if tcp_text is None else _parse_vector(tcp_text, "'--tcp'"),
+             "workspace": None if workspace is None else [float(v) for v in workspace.split(",")],
+             "max_force": max_force, "realtime": realtime}
+    kept = None if resume is None else _robot_settings_of(db, resume)
+    if resume is not None and kept is None:
+        raise ValueError(f"training run {resume} was trained in simulation; resume it without "
+                         "--robot")
+    settings = resolve_settings(given, kept, resume)
+    robot_text, ft_text = settings["robot"], settings["ft"]
     target, sensor = hw.parse_robot(robot_text), hw.parse_ft(ft_text)
-    tcp = tuple(_parse_vector(tcp_text, "'--tcp'"))
-    box = None if workspace is None else [float(v) for v in workspace.split(",")]
-    guard = hw.workspace_guard(box, max_force)
-    settings = {"robot": robot_text, "ft": ft_text, "tcp": list(tcp), "workspace": box,
-                "max_force": max_force}  # kept with the run: a resume must give the same
+    tcp, realtime = tuple(settings["tcp"]), settings["realtime"]
+    guard = hw.workspace_guard(settings["workspace"], settings["max_force"])
+    if kept is not None:
+        settings = kept  # the run's own, as train() compares them
     with _open(db) as store:
         if resume is None:
             if dmp is None:
@@ -972,6 +1003,7 @@ def _train_on_robot(dmp: int | None, steps: int, seed: int, resume: int | None,
         verdict = hw.preflight(skill, task, K0, target.kind, force=force)
         folder = run_dir or (None if resume is not None
                              else Path("runs") / f"{task.name}-{target.kind}-{int(time.time())}")
+
         def on_progress(info: dict[str, Any]) -> None:
             """One line per episode and checkpoint on stderr, printed between episodes (a
             progress bar would redraw from a thread beside the 1 kHz loop)."""
@@ -999,15 +1031,22 @@ def _train_on_robot(dmp: int | None, steps: int, seed: int, resume: int | None,
                 _interrupted(f"training run {run.run_id} at step {run.steps}, checkpoint "
                              f"{run.checkpoint_id} ({run.checkpoint}), {len(e.episode_ids)} "
                              f"episode(s) stored; continue with --resume {run.run_id}")
+            except KeyboardInterrupt as e:
+                _interrupted(f"{len(getattr(e, 'episode_ids', []))} episode(s) stored, not the "
+                             "one the second Ctrl-C ended, and no checkpoint since the last; "
+                             + _RESUME_TRAINING, twice=True)
+        in_store = run_episode_count(store, dmp_id, info.run_id)
     out = {"id": info.run_id, "run_dir": str(info.run_dir), "steps": info.steps,
            "total_steps": info.total_steps, "episodes": info.episodes,
            "checkpoint_id": info.checkpoint_id, "checkpoint": str(info.checkpoint),
            "resumed_from": info.resumed_from, "steps_per_second": info.steps_per_second,
            "seconds": info.wall_time, "robot": robot_text, "ft": ft_text, "dmp": dmp_id,
-           "task": task.name, "check": verdict.verdict, "episode_ids": episodes}
+           "task": task.name, "check": verdict.verdict, "episode_ids": episodes,
+           "stored_episodes": in_store}
     _emit(as_json, out, lambda c: c.print(
         f"training run {out['id']} on {robot_text}: {out['steps']}/{out['total_steps']} steps, "
-        f"{out['episodes']} episodes ({len(episodes)} stored in {db}); policy = checkpoint "
+        f"{out['episodes']} episodes learnt from; {in_store} of the run's episodes in {db}, "
+        f"{len(episodes)} of them from this session; policy = checkpoint "
         f"{out['checkpoint_id']} ({out['checkpoint']})", markup=False, highlight=False))
 
 

@@ -26,8 +26,11 @@ ends as an ``error`` episode with the reason ``interrupted``, complete up to tha
 stored like any other; then the run stops with
 :class:`~contact_skills.interruption.InterruptedAtRest`. Pressed during the joint move back to the
 start, the move (smooth, a few seconds) is let finish and no new episode starts. A second Ctrl-C
-stops at once, without storing the episode: libfranka then stops the arm itself
-(``communication_constraints_violation``).
+stops the program as soon as the running motion has ended at rest (the brake the first one
+started, or the move back), without storing the episode
+(:meth:`~contact_skills.robot.franka_backend.FrankaRobot.abort`): raised where it landed, it
+would cut the brake short, and the brake started again would step the command back into a
+reflex.
 """
 
 from __future__ import annotations
@@ -214,7 +217,7 @@ def run_episodes(robot, dmp, task, source, n: int, *,
     """
     start = robot.read_state().joint_pos.copy()
     out: list[Episode] = []
-    with Interruption(robot.interrupt) as interruption:
+    with Interruption(robot.interrupt, robot.abort) as interruption:
         for i in range(n):
             interruption.check()
             ex = start_episode(robot, dmp, task, source.initial(task), start,

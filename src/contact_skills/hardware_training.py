@@ -40,10 +40,69 @@ from contact_skills.rl.env import SkillEnv
 from contact_skills.runtime.execution import Execution
 from contact_skills.runtime.task import Task
 
-__all__ = ["TRAINING_CONDITION", "RobotEnv", "RobotTraining", "train_on_robot"]
+__all__ = ["ROBOT_SETTINGS", "TRAINING_CONDITION", "RobotEnv", "RobotTraining",
+           "resolve_settings", "run_episode_count", "train_on_robot"]
 
 TRAINING_CONDITION = "SAC training"
 """The condition a training episode is stored under."""
+ROBOT_SETTINGS: dict[str, Any] = {"robot": None, "ft": "robot", "tcp": [0.0, 0.0, 0.0],
+                                  "workspace": None, "max_force": None, "realtime": True}
+"""The robot settings a training run keeps (``train --robot``'s options of the same names;
+``realtime`` is ``--realtime/--no-realtime``), with a new run's defaults."""
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, list | tuple) and isinstance(b, list | tuple):
+        return len(a) == len(b) and bool(np.allclose(a, b, rtol=0.0, atol=1e-9))
+    return a == b
+
+
+def _as_option(key: str, value: Any) -> str:
+    """Setting ``key`` at ``value`` as the option that gives it, e.g. ``--tcp 0,0,0.1``."""
+    name = "--" + key.replace("_", "-")
+    if isinstance(value, bool):
+        return name if value else f"--no-{key}"
+    if value is None:
+        return f"no {name}"
+    if isinstance(value, list | tuple):
+        return f"{name} {','.join(f'{v:g}' for v in value)}"
+    return f"{name} {value:g}" if isinstance(value, float) else f"{name} {value}"
+
+
+def resolve_settings(given: dict[str, Any], kept: dict[str, Any] | None,
+                     run_id: int | None = None) -> dict[str, Any]:
+    """The robot settings (:data:`ROBOT_SETTINGS`) to run with: for a new run (``kept`` None)
+    the options ``given`` (None where not given) over the defaults; for a resumed one, the run's
+    own ``kept`` settings, each option given only confirming one. A run keeps its set-up: its
+    TCP decides where the start check measures and its box and force limit what stops it, so a
+    resume that silently took the defaults would run another experiment.
+
+    Raises
+    ------
+    ValueError
+        If a given option contradicts the run's (naming the option, both values and the run),
+        or a new run has no robot.
+    """
+    if kept is None:
+        out = {k: given[k] if given.get(k) is not None else d for k, d in ROBOT_SETTINGS.items()}
+        if out["robot"] is None:
+            raise ValueError("a training run on a robot needs --robot")
+        return out
+    out = {k: kept.get(k, given.get(k) if given.get(k) is not None else d)
+           for k, d in ROBOT_SETTINGS.items()}
+    for key, value in given.items():
+        if value is not None and key in kept and not _same(value, kept[key]):
+            raise ValueError(f"training run {run_id} was trained with "
+                             f"{_as_option(key, kept[key])}; {_as_option(key, value)} "
+                             "contradicts it (leave the option out to resume with the run's)")
+    return out
+
+
+def run_episode_count(store, dmp_id: int, run_id: int | None) -> int:
+    """How many episodes of training run ``run_id`` the store holds."""
+    return sum(e["metadata"].get("condition") == TRAINING_CONDITION
+               and (e["metadata"].get("info") or {}).get("training_run") == run_id
+               for e in store.list_episodes(dmp_id=dmp_id))
 
 
 class RobotEnv(SkillEnv):
@@ -127,9 +186,7 @@ class RobotTraining:
         if np.any(np.asarray(config["env"].get("offset", (0.0, 0.0, 0.0)), float) != 0.0):
             raise ValueError("a real robot's set-up is where it is: no offset")
         run_id = config.get("run_id")
-        stored = sum(e["metadata"].get("condition") == TRAINING_CONDITION
-                     and (e["metadata"].get("info") or {}).get("training_run") == run_id
-                     for e in self.store.list_episodes(dmp_id=self.dmp_id))
+        stored = run_episode_count(self.store, self.dmp_id, run_id)
         env: RobotEnv
 
         def keep(ep: Episode) -> int:
@@ -159,16 +216,19 @@ def train_on_robot(robot, task: Task, store, dmp_id: int, robot_kind: str,
     TrainingInterrupted
         After Ctrl-C, with the checkpoint written; its ``episode_ids`` attribute lists the
         episodes stored.
+    KeyboardInterrupt
+        After a second Ctrl-C, once the arm is at rest, with no checkpoint written; its
+        ``episode_ids`` too.
     """
-    from contact_skills.rl.train import TrainingInterrupted, train
+    from contact_skills.rl.train import train
 
-    with Interruption(robot.interrupt) as interruption:
+    with Interruption(robot.interrupt, robot.abort) as interruption:
         factory = RobotTraining(robot, task, store, dmp_id, robot_kind, interruption)
         resume = train_kwargs.get("run_id") is not None
         try:
             info = train(None if resume else task.name, None if resume else dmp_id,
                          store=store, robot_env=factory, robot=settings, **train_kwargs)
-        except TrainingInterrupted as e:
-            e.episode_ids = factory.episode_ids
+        except KeyboardInterrupt as e:  # TrainingInterrupted, or a second Ctrl-C's
+            e.episode_ids = factory.episode_ids  # type: ignore[attr-defined]
             raise
     return info, factory.episode_ids

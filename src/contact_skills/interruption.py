@@ -9,8 +9,15 @@ request: its handler sets :attr:`Interruption.requested` and calls ``on_request`
 :meth:`~contact_skills.robot.franka_backend.FrankaRobot.interrupt`, which brakes the running
 motion to rest at its next cycle and ends it with the error ``interrupted``), and the program
 raises :class:`InterruptedAtRest` itself at the points it chooses (:meth:`Interruption.check`),
-where everything it owns is consistent. A second Ctrl-C raises ``KeyboardInterrupt`` at once, for
-an operator who will not wait.
+where everything it owns is consistent.
+
+A second Ctrl-C is for an operator who will not wait: it stops the program without saving more.
+Raised wherever it lands it would be as unsafe as the first: between a command and its state,
+or in the middle of the brake the first one started, where a restarted brake steps the command
+back and the robot refuses the jump (a reflex). So ``on_repeat`` (e.g.
+:meth:`~contact_skills.robot.franka_backend.FrankaRobot.abort`) is asked first: while a motion
+runs it takes the stop over and raises ``KeyboardInterrupt`` itself once the motion has ended
+at rest; otherwise (the arm already at rest) the handler raises at once.
 """
 
 from __future__ import annotations
@@ -21,7 +28,7 @@ from collections.abc import Callable
 from types import FrameType, TracebackType
 from typing import Any, Self
 
-__all__ = ["Interruption", "InterruptedAtRest"]
+__all__ = ["InterruptedAtRest", "Interruption"]
 
 
 class InterruptedAtRest(KeyboardInterrupt):
@@ -37,13 +44,19 @@ class Interruption:
     ----------
     on_request
         Called by the first Ctrl-C, from the signal handler (so it must only set a flag).
+    on_repeat
+        Called by a second Ctrl-C, from the signal handler: True if it will raise
+        ``KeyboardInterrupt`` itself at a safe point (a motion runs), False to have the handler
+        raise it at once.
 
     Outside the main thread (where Python cannot install a signal handler) it does nothing and
     Ctrl-C keeps its default behaviour.
     """
 
-    def __init__(self, on_request: Callable[[], None] | None = None) -> None:
+    def __init__(self, on_request: Callable[[], None] | None = None,
+                 on_repeat: Callable[[], bool] | None = None) -> None:
         self.on_request = on_request
+        self.on_repeat = on_repeat
         self.requested = False
         """Whether Ctrl-C was pressed since the context was entered."""
         self._previous: Any = None
@@ -51,6 +64,8 @@ class Interruption:
 
     def _handle(self, signum: int, frame: FrameType | None) -> None:
         if self.requested:
+            if self.on_repeat is not None and self.on_repeat():
+                return
             raise KeyboardInterrupt
         self.requested = True
         if self.on_request is not None:

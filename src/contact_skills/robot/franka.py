@@ -42,7 +42,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from contact_skills._kernels import jit, mat_to_quat, qnormalize
 from contact_skills.robot.limits import ERROR_NAMES, LimitSpec
-from contact_skills.robot.loop_timing import loop_timing
+from contact_skills.robot.loop_timing import LOST_IN_A_ROW_STOP, loop_timing
 from contact_skills.robot.models import robot_model
 from contact_skills.spatial import pose_to_transform
 
@@ -348,9 +348,19 @@ class CycleLog:
             at += width
         self._data = np.zeros((int(capacity), at))
         self.n = 0
+        self._unlogged_runs: list[int] = []
 
     def clear(self) -> None:
         self.n = 0
+        self._unlogged_runs.clear()
+
+    def stopped(self, error: str) -> None:
+        """The robot stopped the motion with ``error``. For
+        ``communication_constraints_violation`` that is after
+        :data:`~contact_skills.robot.loop_timing.LOST_IN_A_ROW_STOP` lost commands in a row
+        (FCI documentation), whose states the log never received: the timing counts them."""
+        if error == COMMUNICATION_CONSTRAINTS_VIOLATION:
+            self._unlogged_runs.append(LOST_IN_A_ROW_STOP)
 
     def reserve(self, capacity: int) -> None:
         """Make room for ``capacity`` cycles now, so that a long motion (a recording) never
@@ -395,7 +405,8 @@ class CycleLog:
         cycles (or the ``first`` ones): host periods (percentiles, histogram, cycles later than
         ``late``), response times, lost cycles, the command success rate."""
         a = self.arrays(first)
-        return loop_timing(a["wall"], a["sent"], a["period"], a["success_rate"], late)
+        return loop_timing(a["wall"], a["sent"], a["period"], a["success_rate"], late,
+                           tuple(self._unlogged_runs))
 
 
 def _seconds(duration: Any) -> float:
@@ -404,10 +415,13 @@ def _seconds(duration: Any) -> float:
     return float(to_sec()) if to_sec is not None else float(duration)
 
 
+COMMUNICATION_CONSTRAINTS_VIOLATION = "communication_constraints_violation"
+"""The robot's stop after :data:`~contact_skills.robot.loop_timing.LOST_IN_A_ROW_STOP` lost
+commands in a row."""
 STREAM_ERRORS: frozenset[str] = frozenset({
     "joint_motion_generator_velocity_discontinuity",
     "joint_motion_generator_acceleration_discontinuity",
-    "communication_constraints_violation",
+    COMMUNICATION_CONSTRAINTS_VIOLATION,
 })
 """The reflexes that stop a joint move for the timing of its command stream rather than for the
 arm's situation. When the host misses cycles the robot extrapolates the missed commands, and

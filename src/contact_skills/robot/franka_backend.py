@@ -84,33 +84,41 @@ that stopping from 0.1 m/s asks 3 m/s^2 and travels 3.3 mm."""
 arm to rest (2 s; the limiter stops from full speed in far less)."""
 
 
-class _CollectorPause:
-    """Python's cyclic garbage collector off while a motion runs, back on at its end.
+class _MotionSection:
+    """Marks a motion running (:attr:`active`), with Python's cyclic garbage collector frozen
+    and off while it runs, back on at its end.
 
     A full collection walks every tracked object: 126 ms here in a process holding SB3's SAC
     (296,000 objects), over 20 cycles of 1 kHz, which the robot stops as lost commands
     (``communication_constraints_violation``, seen in robot training). A motion's garbage
-    waits for the arm to rest; reference counting still frees everything acyclic at once."""
+    waits for the arm to rest; reference counting still frees everything acyclic at once.
+    Freezing (``gc.freeze``) moves what exists to the permanent generation, so that even a
+    collection someone forces during the motion does not walk it."""
 
     def __init__(self) -> None:
+        self.active = False
         self._paused = False
 
-    def pause(self) -> None:
+    def enter(self) -> None:
+        self.active = True
         if not self._paused and gc.isenabled():
+            gc.freeze()
             gc.disable()
             self._paused = True
 
-    def resume(self) -> None:
+    def leave(self) -> None:
+        self.active = False
         if self._paused:
+            gc.unfreeze()
             gc.enable()
             self._paused = False
 
-    def __enter__(self) -> _CollectorPause:
-        self.pause()
+    def __enter__(self) -> Self:
+        self.enter()
         return self
 
     def __exit__(self, *exc: object) -> None:
-        self.resume()
+        self.leave()
 
 
 class FrankaRobot(Robot):
@@ -155,7 +163,7 @@ class FrankaRobot(Robot):
                                  p_c=self._state.p_c, q_c=self._state.q_c,
                                  robot=self.robot_name)
         self._moving = False
-        self._collector = _CollectorPause()
+        self._section = _MotionSection()
         self.joint_move_stops: list[str] = []
         """The stream errors joint moves rode out (:meth:`move_to_joint_positions`), oldest
         first: a host that keeps losing cycles shows here before it fails a move."""
@@ -170,6 +178,7 @@ class FrankaRobot(Robot):
         self.error_message: str | None = None
         """The full message of the last error (libfranka's, the guard's or the sensor's)."""
         self._interrupted = False
+        self._aborted = False
         self._configure()
         self._model = self._robot.load_model()
         self._read_idle()
@@ -312,10 +321,14 @@ class FrankaRobot(Robot):
             for _ in range(self._elapsed):  # the braking keeps the robot's time
                 v *= _BRAKE
                 w *= _BRAKE
+                before = (p, q)
                 p = p + v * DT
                 q = qmul(qexp(w * (DT / 2.0)), q)
             last_p, last_q = s.p_c.copy(), s.q_c.copy()
             self._path(p, q)
+            # the brake's own targets: a finish cut short (KeyboardInterrupt) and called again
+            # goes on braking from here, not from the commands before it began, a step back
+            self._targets = (before, (p, q))
             if not self._write_read(False, sense=False):
                 return
             settled = (np.abs(s.p_c - last_p).max() < 1e-9
@@ -330,6 +343,24 @@ class FrankaRobot(Robot):
         to call from a signal handler (it only sets a flag the cycle reads). Cleared by
         :meth:`reset`."""
         self._interrupted = True
+
+    def abort(self) -> bool:
+        """A second Ctrl-C (:class:`~contact_skills.interruption.Interruption`'s ``on_repeat``):
+        stop the program as soon as the running motion has ended at rest, by raising
+        ``KeyboardInterrupt`` there. A Cartesian motion is braked as :meth:`interrupt` brakes
+        it; a joint move or hand-guiding runs to its end (each ends at rest by itself, and
+        cutting it short would be a step the robot refuses). Safe to call from a signal handler
+        (it only sets flags). Returns whether a motion runs (this robot will raise); False: the
+        arm is at rest already and the caller may raise at once."""
+        self._interrupted = True
+        self._aborted = self._moving or self._section.active
+        return self._aborted
+
+    def _raise_if_aborted(self) -> None:
+        """Once a motion has ended at rest: the stop :meth:`abort` asked for."""
+        if self._aborted:
+            self._aborted = False
+            raise KeyboardInterrupt("interrupted twice (Ctrl-C); the arm is at rest")
 
     def recover(self) -> None:
         """libfranka's ``automatic_error_recovery``: clear the reflex; the arm stays where it is
@@ -370,7 +401,7 @@ class FrankaRobot(Robot):
         self.finish()
         for attempt in range(self.config.joint_move_retries + 1):
             try:
-                with self._collector:
+                with self._section:
                     self._joint_motion(self._quintic_to(goal))
                 break
             except self._control_errors as e:
@@ -382,6 +413,7 @@ class FrankaRobot(Robot):
                 self.joint_move_stops.append(self._state.error)
                 self.recover()
         self._read_idle()
+        self._raise_if_aborted()
 
     def _quintic_to(self, goal: np.ndarray) -> Callable[[np.ndarray, float],
                                                          tuple[list[float], bool]]:
@@ -440,13 +472,14 @@ class FrankaRobot(Robot):
 
         self.wrench_source.begin()
         try:
-            with self._collector:
+            with self._section:
                 self._torque_motion(cycle)
         except self._control_errors as e:
             self._fail(str(e))
             return
         self.wrench_source.end()
         self._read_idle()
+        self._raise_if_aborted()
 
     def close(self) -> None:
         """Finish the motion, release the wrench source and disconnect (the robot serves one
@@ -456,7 +489,7 @@ class FrankaRobot(Robot):
         try:
             self.finish()
         finally:
-            self._collector.resume()
+            self._section.leave()
             self.wrench_source.close()
             self._model = self._robot = None
 
@@ -477,7 +510,7 @@ class FrankaRobot(Robot):
             self._fail(str(e))
             return
         self._moving = True
-        self._collector.pause()
+        self._section.enter()
         # the motion starts at rest at the commanded pose of its first state (the robot sets it
         # when the motion starts: the one read between motions can be stale, e.g. the pose a
         # reflex refused), and its first command is that pose itself, as in libfranka's
@@ -511,9 +544,10 @@ class FrankaRobot(Robot):
             return False
         if got is None:  # finished
             self._moving = False
-            self._collector.resume()
+            self._section.leave()
             self.wrench_source.end()
             self._read_idle()
+            self._raise_if_aborted()
             return True
         fs, period = got
         self._fill(fs)
@@ -601,7 +635,7 @@ class FrankaRobot(Robot):
         """The robot aborted the motion: record the mapped error from ``message`` and the
         robot's ``last_motion_errors``."""
         self._moving = False
-        self._collector.resume()
+        self._section.leave()
         self._drop_motion()
         self.wrench_source.end()
         flags: list[str] = []
@@ -612,3 +646,5 @@ class FrankaRobot(Robot):
             pass  # the message alone names the error
         self._state.error = error_name(message, flags)
         self.error_message = message
+        self.log.stopped(self._state.error)
+        self._raise_if_aborted()

@@ -86,7 +86,7 @@ as the store requires)."""
 
 
 def loop_timing(wall: ArrayLike, sent: ArrayLike, period: ArrayLike, success_rate: ArrayLike,
-                late: float = 1.5e-3) -> dict[str, object]:
+                late: float = 1.5e-3, unlogged_runs: tuple[int, ...] = ()) -> dict[str, object]:
     """Summary of one motion's cycles (module docstring).
 
     Parameters
@@ -102,6 +102,11 @@ def loop_timing(wall: ArrayLike, sent: ArrayLike, period: ArrayLike, success_rat
         The robot's ``control_command_success_rate``, (n,).
     late
         Host period (s) above which a cycle counts in ``late_cycles``.
+    unlogged_runs
+        Runs of lost cycles that no state reports: a motion the robot stopped for
+        :data:`LOST_IN_A_ROW_STOP` lost commands ends in that run, and the state after it never
+        comes (:meth:`~contact_skills.robot.franka.CycleLog.stopped`). They count in
+        ``lost_cycles`` and ``longest_lost_run``.
 
     Returns
     -------
@@ -112,8 +117,12 @@ def loop_timing(wall: ArrayLike, sent: ArrayLike, period: ArrayLike, success_rat
         ``host_periods_over_2ms``; the response time's percentiles and maximum in us,
         ``over_budget_cycles`` (over :data:`CONTROL_BUDGET`) and ``over_cycle_responses`` (over
         1 ms: that command missed its cycle whatever the network); the robot's ``lost_cycles``,
-        ``longest_lost_run`` and its success rate's minimum and mean. Only ``cycles`` with fewer
-        than two cycles.
+        ``longest_lost_run`` and its success rate's minimum and mean over the states that carry
+        one. A rate of 0 is what the robot reports while no control loop runs ("shows a value of
+        zero if no control or motion generator loop is currently running", libfranka
+        ``robot_state.h``: a motion's first states), never a measured one (100 commands lost of
+        the last 100 would have stopped the motion at 20), so it is left out. Only ``cycles``
+        with fewer than two cycles.
     """
     wall, sent = np.asarray(wall, dtype=float), np.asarray(sent, dtype=float)
     period, rate = np.asarray(period, dtype=float), np.asarray(success_rate, dtype=float)
@@ -126,6 +135,8 @@ def loop_timing(wall: ArrayLike, sent: ArrayLike, period: ArrayLike, success_rat
     response = sent[1:] - wall[:-1]
     response = response[np.isfinite(response)]
     lost = np.clip(np.round(period[1:] / CYCLE) - 1, 0, None)
+    measured = rate[1:][rate[1:] > 0.0]
+    measured = measured if len(measured) else rate[1:]  # no loop ran: the robot's zeros
     counts, _ = np.histogram(host * 1e3, bins=np.array([*HISTOGRAM_EDGES_MS, np.inf]))
     out: dict[str, object] = {
         "cycles": float(n),
@@ -138,10 +149,10 @@ def loop_timing(wall: ArrayLike, sent: ArrayLike, period: ArrayLike, success_rat
         "histogram": counts.tolist(),
         "late_cycles": float(np.count_nonzero(host > late)),
         "host_periods_over_2ms": float(np.count_nonzero(host > 2 * CYCLE)),
-        "lost_cycles": float(lost.sum()),
-        "longest_lost_run": float(lost.max()),
-        "min_success_rate": float(rate[1:].min()),
-        "mean_success_rate": float(rate[1:].mean()),
+        "lost_cycles": float(lost.sum() + sum(unlogged_runs)),
+        "longest_lost_run": float(max([lost.max(), *unlogged_runs])),
+        "min_success_rate": float(measured.min()),
+        "mean_success_rate": float(measured.mean()),
     }
     if len(response):
         out.update({
