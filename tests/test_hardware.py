@@ -38,3 +38,21 @@ def test_workspace_guard_from_the_options():
     assert g.violation([0.5, 0.0, 0.3], [41.0, 0, 0, 0, 0, 0]) == FORCE_LIMIT_VIOLATION
     with pytest.raises(ValueError, match="six numbers"):
         hw.workspace_guard([0.0, 1.0], None)
+
+
+def test_an_unreadable_sensor_calibration_names_the_url_and_the_alternative(monkeypatch):
+    """The Net F/T's web server refuses (issue 28: the bare urlopen error): the one line names
+    the URL, the sensor and the cpf=/cpt= way round it, before any robot is contacted."""
+    import urllib.error
+    import urllib.request
+
+    def refused(url, timeout):
+        raise urllib.error.URLError(ConnectionRefusedError(111, "Connection refused"))
+
+    monkeypatch.setattr(urllib.request, "urlopen", refused)
+    with pytest.raises(ValueError) as e:
+        hw.connect(hw.parse_robot("fr3:192.0.2.1"), hw.parse_ft("netft:192.0.2.7"),
+                   tcp=(0.0, 0.0, 0.1))
+    message = str(e.value)
+    assert "http://192.0.2.7/netftapi2.xml" in message and "Connection refused" in message
+    assert "--ft netft:192.0.2.7,cpf=N,cpt=N" in message

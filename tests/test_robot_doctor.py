@@ -54,10 +54,13 @@ def test_doctor_holds_the_arm_in_the_loop_and_judges_its_timing_with_the_sensor_
     # the stream may still fail the loop's checks: the motion then stops as in execution, and
     # the verdict says so
     stream = out["ft_stream"]
-    if out["error"] is None:
+    assert "s held (" in result.stderr  # its progress
+    if out["error"] is None and checks["motion_completed"]["ok"]:
         assert 1400 <= t["cycles"] + t["lost_cycles"] <= 1600
         assert out["seconds"] == pytest.approx(1.5, abs=0.05) and out["host_seconds"] >= 1.4
         assert stream["lost"] == 0 and checks["ft_lost_records"]["ok"]
+    elif out["error"] is None:  # franka-sim fell below a third of real time: cut short
+        assert "host-time limit" in out["verdict"] and not checks["real_time_ratio"]["ok"]
     else:  # the sensor's stream stalled, or the loop (the robot stops at 20 lost in a row)
         assert out["error"] in ("wrench_source_error", "communication_constraints_violation"), \
             out["error_message"]
@@ -75,6 +78,45 @@ def test_doctor_holds_the_arm_in_the_loop_and_judges_its_timing_with_the_sensor_
     assert not checks["realtime_kernel"]["required"]  # --no-realtime
     failed = {n for n, c in checks.items() if c["required"] and not c["ok"]}
     assert out["fit"] == (not failed)
+
+
+def test_doctor_stops_at_its_host_time_limit_and_says_the_host_could_not_keep_up(
+        ready, monkeypatch):
+    """A 30 s hold given 2.5 s of host time (issue 28: a slow host ran the doctor past 120 s,
+    silent): it reports progress, stops at the limit, and the verdict says the hold was cut
+    short and, by the robot's time per host second, whether the host kept up."""
+    from contact_skills import doctor
+
+    monkeypatch.setattr(doctor, "HOST_TIME_FACTOR", 0.0)
+    monkeypatch.setattr(doctor, "HOST_TIME_GRACE", 2.5)
+    result = CliRunner().invoke(app, ["robot", "doctor", "--robot", "fr3:127.0.0.1",
+                                      "--seconds", "30", "--no-realtime", "--tcp", "0,0,0.1",
+                                      "--json"])
+    assert result.exit_code == 1, result.output
+    out = json.loads(result.stdout)
+    checks = {c["name"]: c for c in out["checks"]}
+    assert 2.0 <= out["host_seconds"] < 4.5 and out["seconds"] < 4.5  # the log: after reset
+    assert not checks["motion_completed"]["ok"] and out["error"] is None
+    assert "the hold stopped at its host-time limit" in out["verdict"]
+    ratio = out["seconds"] / out["host_seconds"]
+    assert checks["real_time_ratio"]["value"] == pytest.approx(ratio)
+    assert checks["real_time_ratio"]["ok"] == (ratio >= doctor.MIN_REAL_TIME_RATIO)
+    assert ("the host could not keep up" in out["verdict"]) == (ratio < 0.95)
+    assert "doctor: " in result.stderr and "s of host time" in result.stderr
+
+
+def test_libfranka_refusing_a_kernel_without_real_time_is_said_with_its_remedy(ready):
+    """Without --no-realtime on this (stock) kernel libfranka raises its RealtimeException at
+    connect; the line says what it means and names --no-realtime (issue 28: 'internal
+    error')."""
+    from contact_skills import doctor
+
+    if doctor.realtime_support().realtime_kernel:
+        pytest.skip("this kernel is real-time: libfranka does not refuse it")
+    result = CliRunner().invoke(app, ["robot", "doctor", "--robot", "fr3:127.0.0.1",
+                                      "--seconds", "0.5", "--tcp", "0,0,0.1"])
+    assert result.exit_code == 1 and "internal error" not in result.output
+    assert "real-time kernel" in result.output and "--no-realtime" in result.output
 
 
 class MissingMassFR3(FR3Robot):

@@ -53,15 +53,21 @@ def doctor(
     present load: host period and response percentiles and histogram, late and lost cycles,
     the robot's command success rate, the F/T stream's rate and gaps, the kernel and real-time
     priority. Says whether the machine is fit for 1 kHz control, by the thresholds in
-    contact_skills.robot.loop_timing (with their sources). Exits 1 when it is not."""
+    contact_skills.robot.loop_timing (with their sources), and whether the host kept up with
+    real time (a simulator's clock waits for it; the hold stops after 3 x SECONDS + 2 s of host
+    time). Exits 1 when it is not."""
     from contact_skills import hardware as hw
     from contact_skills.cli import _emit, _parse_vector
     from contact_skills.doctor import diagnose
 
     target, sensor = hw.parse_robot(robot), hw.parse_ft(ft)
     tcp_xyz = tuple(_parse_vector(tcp, "'--tcp'"))
+    def progress(held: float, host: float) -> None:
+        typer.echo(f"doctor: {held:.1f} of {seconds:g} s held ({host:.1f} s of host time)",
+                   err=True)
+
     with hw.connect(target, sensor, tcp=tcp_xyz, realtime=realtime) as arm:
-        report = diagnose(arm, seconds, require_realtime=realtime)
+        report = diagnose(arm, seconds, require_realtime=realtime, progress=progress)
     out = {"robot": robot, "ft": ft, **report.to_dict()}
     _emit(as_json, out, lambda c: _render_doctor(c, out))
     return 0 if report.fit else 1

@@ -17,6 +17,13 @@ at ``sched_get_priority_max``), which libfranka requires unless it is told to ig
 
 The verdict is "fit for 1 kHz control" when every required check passes. The load is that of the
 moment: run the doctor with whatever else will run during a skill.
+
+The hold counts the robot's time, which on a robot is real time whatever the host does (cycles it
+misses are lost, not waited for). A simulator such as franka-sim waits instead: on a host that
+cannot keep up its clock runs slower than real time, and a hold of 10 robot seconds took
+minutes. So the hold reports its progress, stops after :data:`HOST_TIME_FACTOR` times its
+seconds of host time (plus :data:`HOST_TIME_GRACE`), and the check ``real_time_ratio`` (robot
+seconds per host second) says when the host could not keep up.
 """
 
 from __future__ import annotations
@@ -25,6 +32,8 @@ import math
 import os
 import platform
 import threading
+import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -34,10 +43,23 @@ import numpy as np
 from contact_skills.robot.loop_timing import Check, timing_checks
 from contact_skills.robot.wrench_source import RDTWrench
 
-__all__ = ["REALTIME_FILE", "DoctorReport", "Realtime", "diagnose", "hold", "realtime_support"]
+__all__ = ["HOST_TIME_FACTOR", "HOST_TIME_GRACE", "MIN_REAL_TIME_RATIO", "REALTIME_FILE",
+           "DoctorReport", "Realtime", "diagnose", "hold", "realtime_support"]
 
 REALTIME_FILE = Path("/sys/kernel/realtime")
 """Reads ``1`` on a PREEMPT_RT kernel: what libfranka's ``hasRealtimeKernel`` reads."""
+HOST_TIME_FACTOR = 3.0
+HOST_TIME_GRACE = 2.0
+"""The hold stops after ``HOST_TIME_FACTOR * seconds + HOST_TIME_GRACE`` s of host time (a
+choice: a third of real time is far below a loop that is fit, and the operator is not kept
+waiting for a verdict that is already plain)."""
+MIN_REAL_TIME_RATIO = 0.95
+"""Lowest robot time per host time for a fit verdict (a choice: a robot's clock is real time,
+so on a robot this holds by construction; below it a simulator's host cannot serve the loop)."""
+_CHUNK = 100
+"""Cycles the hold runs between looks at the host's clock (0.1 s of robot time)."""
+_PROGRESS_EVERY = 1.0
+"""Host seconds between progress reports."""
 
 
 @dataclass(frozen=True)
@@ -84,10 +106,13 @@ def realtime_support() -> Realtime:
     return Realtime(f"{platform.release()} {platform.version()}", rt_kernel, ok, message)
 
 
-def hold(robot: Any, seconds: float):
-    """Run the loop of a skill that holds the arm where it stands for ``seconds`` (module
-    docstring); returns the :class:`~contact_skills.runtime.execution.Execution`. The robot's
-    :attr:`log` then holds the cycles."""
+def hold(robot: Any, seconds: float, *, host_limit: float = math.inf,
+         progress: Callable[[float, float], None] | None = None):
+    """Run the loop of a skill that holds the arm where it stands for ``seconds`` of robot time
+    (module docstring), or until ``host_limit`` s of host time have passed; returns the
+    :class:`~contact_skills.runtime.execution.Execution` (not done if the host limit cut it
+    short). ``progress(robot seconds, host seconds)`` is called about every second, between two
+    cycles. The robot's :attr:`log` then holds the cycles."""
     from contact_skills.control.gains import PAPER_LIMITS
     from contact_skills.dmp import Reference
     from contact_skills.runtime.execution import Execution, TerminationRule
@@ -100,8 +125,16 @@ def hold(robot: Any, seconds: float):
                           quaternions=np.tile(s.q, (n, 1)), wrenches=np.zeros((n, 6)))
     never = TerminationRule(math.inf, math.inf, math.inf, math.inf)
     ex = Execution(robot, reference, PAPER_LIMITS.upper, limits=PAPER_LIMITS, termination=never)
+    start = reported = time.monotonic()
     try:
-        ex.run()
+        while not ex.done:
+            ex.run(_CHUNK)
+            now = time.monotonic()
+            if now - start > host_limit:
+                break
+            if progress is not None and now - reported >= _PROGRESS_EVERY:
+                progress(ex.k * robot.dt, now - start)
+                reported = now
     finally:
         robot.finish()
     return ex
@@ -156,22 +189,32 @@ def _ft_stream(source: Any, seconds: float) -> tuple[dict[str, float] | None, li
     return stats, checks
 
 
-def diagnose(robot: Any, seconds: float = 10.0, *, require_realtime: bool = True) -> DoctorReport:
-    """Hold the arm for ``seconds`` (:func:`hold`) and judge the loop (module docstring).
+def diagnose(robot: Any, seconds: float = 10.0, *, require_realtime: bool = True,
+             progress: Callable[[float, float], None] | None = None) -> DoctorReport:
+    """Hold the arm for ``seconds`` (:func:`hold`, with the host-time limit and ``progress``)
+    and judge the loop (module docstring).
 
     ``require_realtime`` False (``--no-realtime``, for a simulator) reports the kernel and
     priority checks without counting them in the verdict.
     """
     rt = realtime_support()
-    hold(robot, seconds)
+    ex = hold(robot, seconds, host_limit=HOST_TIME_FACTOR * seconds + HOST_TIME_GRACE,
+              progress=progress)
     timing = robot.log.timing()
     a = robot.log.arrays()
     ran, host = ((float(a["time"][-1] - a["time"][0]), float(a["wall"][-1] - a["wall"][0]))
                  if robot.log.n > 1 else (0.0, 0.0))
     error = robot.error
-    checks = [Check("motion_completed", float(error is None), 1.0, error is None,
-                    "the hold ran to its end without the robot or the guard stopping it")]
-    required = [True]
+    completed = error is None and ex.done
+    checks = [Check("motion_completed", float(completed), 1.0, completed,
+                    "the hold ran to its end without the robot or the guard stopping it, "
+                    "within its host-time limit")]
+    ratio = ran / host if host > 0 else 1.0
+    checks.append(Check("real_time_ratio", ratio, MIN_REAL_TIME_RATIO,
+                        ratio >= MIN_REAL_TIME_RATIO,
+                        "robot seconds per host second: below it the host could not keep up "
+                        "(a robot's clock is real time; a simulator's waits for its host)"))
+    required = [True, True]
     if robot.log.n > 2:
         loop = timing_checks(timing)
         checks += loop
@@ -187,5 +230,10 @@ def diagnose(robot: Any, seconds: float = 10.0, *, require_realtime: bool = True
     failed = [c.name for c, r in zip(checks, required) if r and not c.ok]
     verdict = ("fit for 1 kHz control" if not failed
                else "not fit for 1 kHz control: " + ", ".join(failed))
+    if ratio < MIN_REAL_TIME_RATIO:
+        verdict += (f" (the host could not keep up: the robot's clock ran {ran:.2f} s in "
+                    f"{host:.2f} s)")
+    if error is None and not ex.done:
+        verdict += f"; the hold stopped at its host-time limit, after {host:.1f} s"
     return DoctorReport(not failed, verdict, tuple(checks), tuple(required), timing, ft, rt,
                         os.getloadavg(), ran, host, error, robot.error_message)

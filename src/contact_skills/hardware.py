@@ -143,8 +143,16 @@ def _wrench_source(ft: SensorTarget, tcp_in_sensor: tuple[float, float, float],
         return RobotWrench(bias)
     cpf, cpt = ft.counts_per_force, ft.counts_per_torque
     if cpf is None or cpt is None:
-        with urllib.request.urlopen(f"http://{ft.host}/netftapi2.xml", timeout=2.0) as r:
-            cpf, cpt = parse_calibration(r.read().decode())
+        url = f"http://{ft.host}/netftapi2.xml"
+        try:
+            with urllib.request.urlopen(url, timeout=2.0) as r:
+                cpf, cpt = parse_calibration(r.read().decode())
+        except OSError as e:  # urllib's URLError included
+            raise ValueError(
+                f"cannot read the F/T sensor's calibration from {url} "
+                f"({getattr(e, 'reason', e)}): check the Net F/T's address and that its web "
+                f"server answers, or give the calibration instead, as --ft "
+                f"netft:{ft.host},cpf=N,cpt=N (its counts per force and per torque)") from None
     client = RDTClient(ft.host, ft.port, counts_per_force=cpf, counts_per_torque=cpt)
     return RDTWrench(client, tcp_in_sensor)
 

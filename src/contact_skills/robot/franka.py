@@ -47,6 +47,7 @@ from contact_skills.robot.models import robot_model
 from contact_skills.spatial import pose_to_transform
 
 __all__ = [
+    "COMMUNICATION_CONSTRAINTS_VIOLATION",
     "FORCE_LIMIT_VIOLATION",
     "INTERRUPTED",
     "STREAM_ERRORS",
@@ -57,6 +58,7 @@ __all__ = [
     "FrankaConfig",
     "Guard",
     "Load",
+    "RealtimeUnavailable",
     "column_major",
     "error_name",
     "flags_set",
@@ -190,6 +192,18 @@ WRENCH_SOURCE_ERROR = "wrench_source_error"
 INTERRUPTED = "interrupted"
 """Error names of this project's own stops (not ``franka::Errors`` flags); ``interrupted`` is
 the operator's (Ctrl-C, :meth:`~contact_skills.robot.franka_backend.FrankaRobot.interrupt`)."""
+
+
+class RealtimeUnavailable(RuntimeError):
+    """libfranka refused to run its loop without real-time scheduling (its
+    ``RealtimeException``), said in what it means and what lifts it."""
+
+    def __init__(self, detail: str) -> None:
+        super().__init__(
+            f"libfranka needs a real-time kernel and real-time priority for this user ({detail}):"
+            " boot a PREEMPT_RT kernel and allow the priority (Franka's installation guide), or,"
+            " for a simulator or a first look only, lift the check with --no-realtime "
+            "(FrankaConfig(..., realtime=False) from Python)")
 
 
 @dataclass(frozen=True)

@@ -45,6 +45,7 @@ from contact_skills.robot.franka import (
     WRENCH_SOURCE_ERROR,
     CycleLog,
     FrankaConfig,
+    RealtimeUnavailable,
     _seconds,
     check_joint_goal,
     column_major,
@@ -155,7 +156,12 @@ class FrankaRobot(Robot):
         self._lib = binding if binding is not None else import_binding(self.binding_name)
         self.config = config
         self.wrench_source = wrench if wrench is not None else RobotWrench()
-        self._robot = self._connect()
+        try:
+            self._robot = self._connect()
+        except Exception as e:  # the binding's RealtimeException (panda-py: a RuntimeError)
+            if "realtime" not in f"{type(e).__name__} {e}".lower():
+                raise
+            raise RealtimeUnavailable(str(e)) from e
         self._state = RobotState()
         own = self.applies_command_path
         self._path = CommandPath(config.limit_rate if own else False,
