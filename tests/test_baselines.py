@@ -12,8 +12,11 @@ import pytest
 from contact_skills import baselines as B
 from contact_skills.rl.env import default_dmp
 from contact_skills.runtime import FixedStiffness, ThresholdSchedule, get_task
+from contact_skills.tasks.adhesive_strip import AdhesiveStripParams
 
-STRIP = get_task("adhesive-strip")
+STRIP = get_task("adhesive-strip", AdhesiveStripParams(strip_profile="crown", press_fit_stages=1))
+"""The earlier crowned strip: its negative lateral stiffness makes a compliant ball fail and a
+stiff one succeed on one nominal trial, cells the searches must tell apart."""
 NOMINAL = {"nominal": True}  # one trial per cell decides: no variation, only sensor noise
 
 

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import inspect
+import math
 
 import pytest
 
-from contact_skills.control.filters import DEFAULT_WRENCH_CUTOFF
-from contact_skills.knobs import KNOBS, apply_knob, knob, teacher_overrides
+from contact_skills.dmp import ContactDMP
+from contact_skills.knobs import KNOBS, apply_knob, fit_options, knob, teacher_overrides
 from contact_skills.robot.ft_sensor import Axia80
 from contact_skills.robot.mujoco_panda import SimulatedPanda
 from contact_skills.runtime import TerminationRule, get_task
@@ -20,8 +21,15 @@ def _default(k) -> object:
     if k.where == "sensor":
         return getattr(Axia80(), k.field)
     if k.where == "trial":
-        return DEFAULT_WRENCH_CUTOFF
+        from contact_skills.runtime import start_trial
+
+        return inspect.signature(start_trial).parameters[k.field].default
+    if k.where == "fit":  # the knob's value as the fit's default alpha_z gives it
+        alpha_z = inspect.signature(ContactDMP.fit).parameters["alpha_z"].default
+        return math.exp(-alpha_z)
     task = get_task(k.tasks[0])
+    if k.where == "teacher" and k.field != "push_times":
+        return getattr(task.teacher_arm, k.field)
     if k.where == "termination":
         return getattr(task.termination, k.field)
     if k.where == "task" and k.field != "friction_range":
@@ -36,7 +44,8 @@ def test_the_chosen_value_is_what_the_code_runs_with(k):
     assert k.source and k.label
 
 
-@pytest.mark.parametrize("k", [k for k in KNOBS if k.where != "teacher"], ids=lambda k: k.key)
+@pytest.mark.parametrize("k", [k for k in KNOBS if k.where not in ("teacher", "fit")],
+                         ids=lambda k: k.key)
 def test_every_value_reaches_the_trial(k):
     for task_name in k.tasks:
         for value in k.values:
@@ -66,3 +75,10 @@ def test_teacher_knob_scales_both_push_times_and_unknown_knobs_fail():
     assert teacher_overrides("peg-in-hole", k, "x0")["push_rise_time"] == 0.0
     with pytest.raises(ValueError, match="unknown knob 'nope'"):
         knob("nope")
+
+
+def test_force_content_knobs_set_the_arm_and_phase_end_sets_alpha_z():
+    assert teacher_overrides("peg-in-hole", knob("tremor"), 1.5) == {"tremor_force": 1.5}
+    assert teacher_overrides("adhesive-strip", knob("vibration"), 0.0) == {"vibration_force": 0.0}
+    assert fit_options(knob("phase_end"), 0.01) == {"alpha_z": pytest.approx(math.log(100))}
+    assert fit_options(knob("phase_end"), knob("phase_end").chosen) == {"alpha_z": 1.0}

@@ -409,8 +409,10 @@ def test_find_demonstration_and_dmp(db):
         d10 = s.add_dmp(FakeDMP(10), b)
         s.add_dmp(FakeDMP(20), b)
         assert s.add_dmp(FakeDMP(10, seed=1), b) != d10
-        assert s.find_dmp(b, 10) == d10 and s.find_dmp(a, 10) is None
-        assert s.find_dmp(b, 30) is None
+        fake = FakeDMP(10).params["alpha_z"]
+        assert s.find_dmp(b, 10, fake) == d10 and s.find_dmp(a, 10, fake) is None
+        assert s.find_dmp(b, 30, fake) is None
+        assert s.find_dmp(b, 10) is None  # another phase decay: the paper's alpha_z = 1
 
 
 def test_cli_and_store_default_database_agree():

@@ -59,7 +59,7 @@ import numpy as np
 
 from contact_skills.control.filters import DEFAULT_WRENCH_CUTOFF
 from contact_skills.baselines import validation_seed
-from contact_skills.knobs import KNOBS, Knob, apply_knob, knob, teacher_overrides
+from contact_skills.knobs import KNOBS, Knob, apply_knob, fit_options, knob, teacher_overrides
 from contact_skills.runtime.executor import CpuUse, Executor, MeteredExecutor, make_executor
 from contact_skills.store import Store
 
@@ -313,15 +313,17 @@ def _teacher_arm(task: str, teacher: dict[str, Any]):
     return replace(get_task(task).teacher_arm, **teacher)
 
 
-def _dmp(store: Store, demo_id: int, n_basis: int, progress: Progress) -> tuple[int, bool]:
-    """``(dmp id, fitted now)``."""
-    dmp_id = store.find_dmp(demo_id, n_basis)
+def _dmp(store: Store, demo_id: int, n_basis: int, progress: Progress,
+         alpha_z: float = 1.0) -> tuple[int, bool]:
+    """``(dmp id, fitted now)``; ``alpha_z``: the phase decay of a ``phase_end`` knob."""
+    dmp_id = store.find_dmp(demo_id, n_basis, alpha_z)
     if dmp_id is not None:
         return dmp_id, False
     from contact_skills.dmp import ContactDMP
 
     progress(f"fitting {n_basis:,} basis functions", 0, 1)
-    dmp_id = store.add_dmp(ContactDMP.fit(store.get_demonstration(demo_id), n_basis), demo_id)
+    dmp_id = store.add_dmp(ContactDMP.fit(store.get_demonstration(demo_id), n_basis,
+                                          alpha_z=alpha_z), demo_id)
     progress(f"fitting {n_basis:,} basis functions", 1, 1)
     return dmp_id, True
 
@@ -1174,9 +1176,12 @@ def stage_sensitivity(store: Store, dmps: dict[str, Any], settings: Settings, *,
         if value == which.chosen:  # every knob at its chosen value: the table's own cell
             conds.append(Condition(name, task, dmp_id, K))
             continue
+        n = int(method.split()[0].replace(",", "")) if task == PEG else settings.strip_basis
         if i in demo_ids:  # the first teacher seed's demonstration by the changed arm
-            n = int(method.split()[0].replace(",", "")) if task == PEG else settings.strip_basis
             dmp_id = _dmp(store, demo_ids[i], n, progress)[0]
+        elif which.where == "fit":  # the same demonstration, fitted with the knob's phase
+            dmp_id = _dmp(store, dmps[task]["demo_id"], n, progress,
+                          **fit_options(which, value))[0]
         conds.append(Condition(name, task, dmp_id, K, knob=which.key, value=value))
     summaries = run_conditions(store, conds, cell, workers=workers, progress=progress)
     return [{**r, "knob": which.key, "value": value, "chosen": value == which.chosen,

@@ -9,12 +9,14 @@ trial runs with.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from typing import Any
 
 from contact_skills.control.filters import DEFAULT_WRENCH_CUTOFF
+from contact_skills.runtime.trials import ERROR_IS_FAILURE
 
-__all__ = ["KNOBS", "Knob", "apply_knob", "knob", "teacher_overrides"]
+__all__ = ["KNOBS", "Knob", "apply_knob", "fit_options", "knob", "teacher_overrides"]
 
 PEG, STRIP = "peg-in-hole", "adhesive-strip"
 
@@ -33,8 +35,9 @@ class Knob:
         Where the value goes: ``"robot"`` (a keyword of the simulated robot), ``"sensor"`` (a
         keyword of its :class:`~contact_skills.robot.ft_sensor.Axia80`), ``"trial"`` (a
         keyword of :func:`~contact_skills.runtime.trials.start_trial`), ``"task"`` (a field of
-        the task's parameters), ``"termination"`` (a field of the task's termination rule) or
-        ``"teacher"`` (a field of the teacher's arm: new demonstrations and fits).
+        the task's parameters), ``"termination"`` (a field of the task's termination rule),
+        ``"teacher"`` (a field of the teacher's arm: new demonstrations and fits) or ``"fit"``
+        (the DMP fit's phase: new fits of the same demonstration, :func:`fit_options`).
     field
         The keyword or field name.
     tasks
@@ -85,13 +88,37 @@ KNOBS: tuple[Knob, ...] = (
     Knob("clamp_gap", "strip: gap between the run's ends and the clamps (m)", "task",
          "clamp_gap", (STRIP,), (0.0005, 0.001, 0.002), 0.001,
          "AdhesiveStripParams.clamp_gap"),
-    Knob("crown_height", "strip: crown height of the profile (m)", "task", "crown_height",
-         (STRIP,), (0.0005, 0.001, 0.0015), 0.001, "AdhesiveStripParams.crown_height"),
+    Knob("strip_profile", "strip: the tape's cross-section (channel, flat, crown)", "task",
+         "strip_profile", (STRIP,), ("channel", "flat", "crown"), "channel",
+         "the paper: 'pressing a tape into a press fit along a long, curved channel' "
+         "(tasks.adhesive_strip; crown: the earlier model)"),
+    Knob("channel_recess", "strip: seated tape below the channel's edges (m)", "task",
+         "channel_recess", (STRIP,), (0.0005, 0.001, 0.0015), 0.001,
+         "AdhesiveStripParams.channel_recess (no drawing of the paper's fixture)"),
+    Knob("press_fit_stages", "strip: press-fit stages (1 = constant resistance)", "task",
+         "press_fit_stages", (STRIP,), (1, 2, 4), 4,
+         "AdhesiveStripParams.press_fit_stages: resistance growing with the engaged depth "
+         "(interference fit, F = mu p A); 1 = the earlier Coulomb model"),
+    Knob("press_fit", "strip: press-fit force per length of tape (N/m; 400 = 0.4 N/mm)", "task",
+         "press_fit_per_length", (STRIP,), (200.0, 400.0, 800.0), 400.0,
+         "AdhesiveStripParams.press_fit_per_length (push-in seals: a few tens of N per 100 mm)"),
+    Knob("error_is_failure", "a robot error fails the trial (False: the peg's depth alone)",
+         "trial", "error_is_failure", (PEG,), (True, False), ERROR_IS_FAILURE,
+         "the paper's labels success / terminated / error (runtime.trials.ERROR_IS_FAILURE)"),
+    Knob("tremor", "teacher: hand tremor, 8-12 Hz (N std)", "teacher", "tremor_force",
+         (PEG, STRIP), (0.3, 1.0, 1.5), 0.3,
+         "HumanArm.tremor_force (Arch Neurol 1982;39:358: 0.24 N RMS typical, 0.85 N top)"),
+    Knob("vibration", "teacher: arm and sensor-mount vibration, 12-30 Hz (N std)", "teacher",
+         "vibration_force", (PEG, STRIP), (0.0, 0.1, 0.3), 0.1,
+         "HumanArm.vibration_force (this model's elastic joints: 0.09-0.14 N RMS in contact)"),
+    Knob("phase_end", "DMP: the phase's end value z(T) = exp(-alpha_z)", "fit", "alpha_z",
+         (PEG, STRIP), (math.exp(-1.0), 0.1, 0.01), math.exp(-1.0),
+         "the paper: alpha_z = 1 with tau = T (dmp package docstring); z(T) is not given"),
     Knob("push_times", "teacher: push onset and release times, scaled (x0: a 1 ms step)",
          "teacher", "push_times", (PEG, STRIP), ("x0", "x0.5", "x1", "x2"), "x1",
          "HumanArm.push_rise_time / push_release_time (Mathern et al. 2018)"),
     Knob("force_threshold", "strip: termination force threshold e_term,F (N)", "termination",
-         "force", (STRIP,), (3.0, 6.0, 12.0, 18.0), 12.0,
+         "force", (STRIP,), (3.0, 6.0, 10.0, 15.0), 10.0,
          "adhesive_strip.TERMINATION (the demonstrations' own replays must pass)"),
 )
 """The declared knobs of the sensitivity sweep (:func:`stage_sensitivity`)."""
@@ -131,12 +158,21 @@ def apply_knob(task_name: str, which: Knob, value: Any, options: dict[str, Any])
 
 
 def teacher_overrides(task: str, which: Knob, value: Any) -> dict[str, Any]:
-    """The teacher-arm fields a ``"teacher"`` knob's value sets."""
+    """The teacher-arm fields a ``"teacher"`` knob's value sets (``push_times`` scales both
+    times; the others set their field)."""
     from contact_skills.runtime import get_task
 
+    if which.field != "push_times":
+        return {which.field: value}
     arm = get_task(task).teacher_arm
     scale = float(str(value).lstrip("x"))
-    if which.field == "push_times":
-        return {"push_rise_time": scale * arm.push_rise_time,
-                "push_release_time": scale * arm.push_release_time}
-    raise ValueError(f"unknown teacher knob field {which.field!r}")
+    return {"push_rise_time": scale * arm.push_rise_time,
+            "push_release_time": scale * arm.push_release_time}
+
+
+def fit_options(which: Knob, value: Any) -> dict[str, Any]:
+    """The :meth:`~contact_skills.dmp.ContactDMP.fit` keywords a ``"fit"`` knob's value sets:
+    ``phase_end`` z(T) is ``alpha_z = -ln z(T)`` (with ``tau = T``)."""
+    if which.field == "alpha_z":
+        return {"alpha_z": -math.log(float(value))}
+    raise ValueError(f"unknown fit knob field {which.field!r}")

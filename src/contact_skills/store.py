@@ -525,11 +525,13 @@ class Store:
                 return int(r["id"])
         return None
 
-    def find_dmp(self, demo_id: int, n_basis: int) -> int | None:
-        """Id of the first DMP of ``demo_id`` with ``n_basis`` basis functions, or ``None``."""
+    def find_dmp(self, demo_id: int, n_basis: int, alpha_z: float = 1.0) -> int | None:
+        """Id of the first DMP of ``demo_id`` with ``n_basis`` basis functions and phase decay
+        ``alpha_z`` (the fit's default, the paper's 1), or ``None``."""
         row = self._conn.execute(
-            "SELECT id FROM dmps WHERE demo_id = ? AND n_basis = ? ORDER BY id LIMIT 1",
-            (demo_id, int(n_basis))).fetchone()
+            "SELECT id FROM dmps WHERE demo_id = ? AND n_basis = ? "
+            "AND json_extract(params, '$.alpha_z') = ? ORDER BY id LIMIT 1",
+            (demo_id, int(n_basis), float(alpha_z))).fetchone()
         return None if row is None else int(row["id"])
 
     def list_dmps(self) -> list[dict[str, Any]]:

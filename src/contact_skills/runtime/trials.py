@@ -25,13 +25,22 @@ from numpy.typing import ArrayLike
 
 from contact_skills.control.filters import DEFAULT_WRENCH_CUTOFF
 from contact_skills.dmp import ContactDMP, Reference
-from contact_skills.runtime.execution import EpisodeRecord, Execution, TerminationRule
+from contact_skills.runtime.execution import EpisodeRecord, Execution, Outcome, TerminationRule
 from contact_skills.runtime.executor import Executor, executor_for
 from contact_skills.runtime.stiffness import StiffnessSource
 from contact_skills.runtime.task import Task, TrialSample
 
-__all__ = ["Trial", "TrialResult", "TrialSet", "compile_kernels", "failure_label", "run_trial",
+__all__ = ["ERROR_IS_FAILURE", "Trial", "TrialResult", "TrialSet", "compile_kernels", "failure_label", "run_trial",
            "run_trial_sets", "run_trials", "shifted", "start_trial", "trial_rng"]
+
+ERROR_IS_FAILURE = True
+"""Whether a trial that ended in a robot error fails, whatever the task's own criterion says (a
+declared knob, ``error_is_failure``). The paper labels every episode finished, terminated or
+error ("if an error such as joint discontinuity occurs and robot is stopped during moving, the
+status is labeled as error", Sec. V, reward -100) and says of 10,000 basis functions that they
+"can cause errors when used on the robot (joint acceleration discontinuity error)": its 50 % are
+those errors, so an error is a failure. ``False`` is the peg's depth criterion read alone, the
+earlier judge (the strip's own criterion already asks for a finished episode)."""
 
 
 def failure_label(outcome: str | None, reason: str | None, success: bool,
@@ -96,15 +105,21 @@ class Trial:
     trial: int
     robot: Any
     execution: Execution
+    error_is_failure: bool = ERROR_IS_FAILURE
 
     def result(self, keep_record: bool = True) -> TrialResult:
-        """The task's judgement of the execution so far, as a :class:`TrialResult`."""
+        """The task's judgement of the execution so far, as a :class:`TrialResult`: a success
+        if the task says so and, with ``error_is_failure``, the episode did not end in a robot
+        error (:data:`ERROR_IS_FAILURE`). ``info`` carries the task's measurements, with
+        ``task_done``, the task's criterion however the episode ended (so an error after the
+        task was done is told from one before it)."""
         record = self.execution.record()
         verdict = self.task.judge(record, self.robot, self.sample)
+        errored = self.error_is_failure and record.outcome is Outcome.ERROR
         return TrialResult(trial=self.trial, seed=self.seed,
                            outcome=None if record.outcome is None else record.outcome.value,
-                           reason=record.reason, success=bool(verdict.success),
-                           info=dict(verdict.measurements),
+                           reason=record.reason, success=bool(verdict.success and not errored),
+                           info={"task_done": bool(verdict.success), **verdict.measurements},
                            verdict=None if verdict.success else verdict.reason,
                            record=record if keep_record else None)
 
@@ -114,7 +129,8 @@ def start_trial(task: Task, dmp: ContactDMP, K0: ArrayLike, *, seed: int, trial:
                 wrench_cutoff: float | None = DEFAULT_WRENCH_CUTOFF,
                 termination: TerminationRule | None = None,
                 robot_options: Mapping[str, Any] | None = None,
-                goal_offset: ArrayLike | None = None) -> Trial:
+                goal_offset: ArrayLike | None = None,
+                error_is_failure: bool = ERROR_IS_FAILURE) -> Trial:
     """Sample trial ``(seed, trial)`` of ``task`` and make it ready to run at stiffness ``K0``.
 
     The robot is placed at the task's start pose (plus the trial's start-pose error and the
@@ -125,7 +141,8 @@ def start_trial(task: Task, dmp: ContactDMP, K0: ArrayLike, *, seed: int, trial:
     simulated robot (its command path and sensor settings); ``goal_offset`` (3,) re-targets the
     DMP to a measured goal (:meth:`~contact_skills.dmp.ContactDMP.retarget`: the robot starts
     where the re-targeted movement starts). ``offset`` is the paper's shifted base frame: the
-    reference and the robot's start move, the fixture does not.
+    reference and the robot's start move, the fixture does not. ``error_is_failure``: see
+    :data:`ERROR_IS_FAILURE`.
     """
     from contact_skills.robot.limits import FCILimitChecker
     from contact_skills.robot.mujoco_panda import SimulatedPanda
@@ -143,7 +160,7 @@ def start_trial(task: Task, dmp: ContactDMP, K0: ArrayLike, *, seed: int, trial:
     ex = Execution(robot, reference, K0, limits=task.limits, wrench_cutoff=wrench_cutoff,
                    termination=task.termination if termination is None else termination)
     return Trial(task=task, sample=sample, seed=int(seed), trial=int(trial), robot=robot,
-                 execution=ex)
+                 execution=ex, error_is_failure=bool(error_is_failure))
 
 
 def run_trial(task: Task, dmp: ContactDMP, source: StiffnessSource, *, seed: int, trial: int,
@@ -255,7 +272,7 @@ def run_trials(task: Task, dmp: ContactDMP, source: StiffnessSource, trials: Ite
                **options: Any) -> list[TrialResult]:
     """Trials ``trials`` (indices) of ``task`` under ``source``; ``options`` go to
     :func:`start_trial` (``offset``, ``wrench_cutoff``, ``nominal``, ``termination``,
-    ``robot_options``).
+    ``robot_options``, ``error_is_failure``).
 
     ``workers`` is a process count (1: this process) or an
     :class:`~contact_skills.runtime.executor.Executor`. The source's own

@@ -1,5 +1,6 @@
-"""Adhesive strip: press a crowned strip into a press-fit channel along a curve with a steel ball
-(the paper's second experiment, Sec. VI-C).
+"""Adhesive strip: press a tape into a press fit along a long, curved channel with a steel ball
+(the paper's second experiment, Sec. VI-C: "a task of pressing a tape into a press fit along a
+long, curved channel", "a smooth steel ball at the end", "both ends of the tape are fixed").
 
 Frames
 ------
@@ -13,27 +14,55 @@ frames up to the sign of y. The paper's "1 mm along base ``+y``, towards the fix
 reference toward the end clamp, whose face the ball touches when it seats the last segment, and
 (by the arc's 23 degree end tangents) 0.4 mm across the strip near both ends.
 
+The profile (``strip_profile``, a declared knob)
+------------------------------------------------
+- ``"channel"`` (default, the paper's text): a flat tape ``strip_width`` = 10 mm wide and
+  ``tape_thickness`` = 2 mm thick in a channel of the same width whose edges are the fixture
+  surface; seated, the tape's top is ``channel_recess`` = 1 mm below the edges. The 10 mm ball
+  on the seated tape is free across it while its surface clears the edges, within
+  ``w/2 - sqrt(r^2 - (r - recess)^2)`` = 2 mm of the centreline, then meets an edge whose contact
+  normal is tilted by ``asin(3/5)`` (37 degrees): it climbs out only if pushed sideways with about
+  ``tan(37 deg)`` = 0.75 times its pressing force (7.5 N at 10 N). Friction and the curve make a
+  compliant ball lag the reference and cut the curve; the edges hold it in the channel.
+- ``"flat"``: the same tape seated flush with the fixture surface (no edges to hold the ball).
+- ``"crown"``: the earlier model, a crowned profile (``crown_height`` = 1 mm, a circular arc of
+  radius ``(w^2/4 + h^2) / (2 h)`` = 13 mm through the edges and apex) whose edges are flush when
+  seated. A ball pressing with ``F_z`` at ``d`` from the apex meets a normal tilted by
+  ``d / (r_crown + r_ball)``: a negative lateral stiffness ``-F_z / (r_crown + r_ball)`` (about
+  -550 N/m at 10 N) that only an unseated tape bowing upward would have; kept as a sensitivity
+  variant.
+
+Unpressed, the tape stands ``seat_travel`` = 2 mm above its seated height, its lower
+``lead_in`` = 1 mm already in the fit (the channel's mouth, whatever the profile).
+
+The press fit
+-------------
+The run between the clamps is a chain of ``segment_length`` = 10 mm segments. Each is a body on
+``press_fit_stages`` vertical slide joints in series, each stage ``seat_travel / stages`` long with
+``frictionloss`` = the press fit's resistance over that stage (Coulomb: a stage moves only while it
+is pushed harder than that, and stays where it was pushed; no spring, a press fit does not spring
+back); the last stage ends on the channel bottom. The resistance follows the interference fit's
+mechanics: the walls' normal force acts over the engaged depth of the tape's sides, so the friction
+that resists pressing grows with that depth (as a shaft's press-in force grows with the engaged
+length, ``F = mu p pi d l``; e.g. Roloff/Matek, Maschinenelemente, press fits) until the whole
+thickness is engaged: ``F(x) = F_fit min(1, (e_0 + x) / t)`` at depth ``x``, with ``e_0`` =
+``lead_in`` and ``t`` the tape thickness. Each stage's friction is the law's mean over the stage, so
+``press_fit_stages = 1`` is a constant resistance, the earlier model. ``F_fit`` (``press_fit_per_length``
+= 0.4 N per mm of tape, 4 N a segment: a soft push-in profile; push-in seals are specified at a few
+tens of N per 100 mm) is the force that pushes it home. The segments touch only the ball (contact
+bits); the tape's bending between neighbours is not modelled (their end ramps, below, stand in for
+the shape a seated segment makes up to an unpressed one). Mass 0.28 g a segment (10 x 10 x 2 mm of
+PVC, 1400 kg/m^3), ``segment_armature`` = 0.2 kg per stage: numerical, so that the stages' mass
+matrix stays well conditioned beside the arm's.
+
+The segment's shape (flat and channel): a box with the tape's top, and at each end a cylinder
+across the strip of ``ramp_radius`` = 13 mm whose top meets the box's (the crown's radius, so
+that the ramp a pressed segment makes up to an unpressed neighbour is the earlier model's, 2 mm
+over 7 mm). A segment lies along the chord of its 10 mm of arc, so its shapes are narrowed by the
+chord's sag at their far ends (``x^2 / (2 R)``): no ramp reaches past the channel's edges.
+
 Geometry, materials and why (chosen from real parts, before any trial was run)
 ------------------------------------------------------------------------------
-- Strip: a polymer profile (PVC/PE-like) ``strip_width`` = 10 mm wide whose top is crowned
-  ``crown_height`` = 1 mm (a rounded seal/trim profile). The crown is a circular arc through the
-  edges and the apex: radius ``(w^2/4 + h^2) / (2 h)`` = 13 mm. Before pressing it rests on the
-  channel mouth ``seat_travel`` = 2 mm proud; seated, its edges are flush with the fixture surface.
-  The run between the clamps is a chain of ``segment_length`` = 10 mm segments, each a body on a
-  vertical slide joint: range ``[-seat_travel, 0]`` (the lower end is the channel bottom), no
-  spring (a press fit does not spring back), and ``frictionloss`` = the press-fit force, so a
-  segment moves only while it is pushed harder than that (Coulomb) and stays where it was pushed.
-  Its collision shape is a capsule lying along the strip with the crown radius: its round cross
-  section is the crown, and its end caps are the ramp a pressed, seated segment makes up to an
-  unpressed neighbour (2 mm over 7 mm). The segments touch only the ball (contact bits), and
-  their bending coupling is not modelled. Mass 0.6 g each (10 x 10 x 4 mm of PVC, 1400 kg/m^3).
-- Press fit: 0.4 N per mm of strip (a soft push-in profile; push-in seals are specified at a
-  few tens of N per 100 mm), 4 N per segment nominal.
-- A ball pressing with ``F_z`` at a lateral offset ``d`` from the crown's apex meets a contact
-  normal tilted by ``d / (r_crown + r_ball)``: the crown pushes it outward with
-  ``F_z d / (r_crown + r_ball)``, a negative lateral stiffness (about 550 N/m at 10 N). The
-  controller's lateral stiffness must outweigh it or the ball slips off the strip; friction
-  (steel on polymer, sliding along the strip) barely resists the sideways drift.
 - Channel: a circular arc of radius ``arc_radius`` = 250 mm and length ``channel_length`` =
   200 mm (a fixture plate of about 200 x 60 mm), its middle at ``arc_middle``; ``clamp_length`` =
   15 mm of strip at each end is held under a clamp block (PLA, 30 mm wide, ``clamp_height`` =
@@ -44,7 +73,7 @@ Geometry, materials and why (chosen from real parts, before any trial was run)
   fixture: 0.3 (MuJoCo takes the larger of the two geoms' coefficients, so the ball carries the
   strip's value and the fixture its own).
 - Contacts: polymer against steel is as stiff at this scale as the peg's PLA (Hertz for a 5 mm
-  ball on a 13 mm crown, E about 0.5 GPa: 40 um at 12 N), so the peg's reasoning carries over:
+  ball, E about 0.5 GPa: tens of um at 12 N), so the peg's reasoning carries over:
   ``solref = (0.002, 1)``, the ``solimp`` ramp over the first 0.1 mm (Hunt-Crossley-like onset),
   and ``N_SUBSTEPS = 4`` physics steps of 0.25 ms per control cycle. The channel bottom (joint
   limit) uses the same time constant.
@@ -63,11 +92,13 @@ Success (:meth:`AdhesiveStrip.judge`)
 Finished (no robot error, not terminated), every segment seated (within ``seat_tolerance`` of the
 channel bottom, read from the simulation's final joint positions) and the ball never off the
 strip: while the TCP is low enough to touch it, its horizontal distance from the (displaced)
-centreline stays within half the strip width.
+centreline stays within half the strip width. ``task_done`` in the measurements is the same
+criterion without the outcome (seated and on the strip however the episode ended).
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -97,22 +128,25 @@ STIFFNESS = MIDDLE
 LIMITS = GainLimits(ko_min=0.5)
 """Gain limits for fixed-stiffness executions: the paper's, with ``K^o`` down to the 0.5 Nm/rad
 of its low setting (below the RL action range ``[1, 40]``; a fixed stiffness is never slewed)."""
-TERMINATION = TerminationRule(force=12.0)
-"""The paper's ``e_term`` (0.01 m, 0.1 rad, 1 Nm) with the force element widened from 3 N to 12 N.
+TERMINATION = TerminationRule(force=10.0)
+"""The paper's ``e_term`` (0.01 m, 0.1 rad, 1 Nm) with the force element widened from 3 N to 10 N.
 
 Rule (issue 11): termination reads the wrench as the sensor delivers it, and its force threshold
 must admit the demonstration itself: the paper's 3 N if every teacher's own replay passes it,
 else the largest deviation of a demonstration's delivered wrench from the force reference of its
 own 500-basis DMP (:func:`demonstration_force_deviation`), over teacher seeds 0-4, rounded up to
 the next newton. The replays do not pass 3 N (the largest deviations are in Fz where the ball
-lands on the strip, a contact onset of a few ms that the fit smooths over the basis width); the
-largest of them sets 12 N (``tests/test_adhesive_strip.py`` checks the rule on the teachers).
-The position, orientation and moment elements are the paper's."""
+lands on the tape and a press-fit stage gives, a contact event of a few ms that the fit smooths
+over the basis width): on the channel with the staged press fit the largest is 9.6 N (teacher
+2), which sets 10 N (12 N on the earlier crowned strip); ``tests/test_adhesive_strip.py`` checks
+the rule on the teachers. The position, orientation and moment elements are the paper's."""
 TEACHER_ARM = HumanArm(stiffness=1500.0, rot_stiffness=15.0)
-"""The demonstrating person's arm while pressing the strip: co-contracted. Pressing ~10 N on the
-crown is laterally unstable for a relaxed arm (600 N/m is about the crown's 550 N/m negative
-stiffness); people stiffen their arm for such tasks, endpoint stiffness rising several-fold with
-co-contraction and voluntary force (Gomi & Osu 1998; Perreault, Kirsch & Crago 2004)."""
+"""The demonstrating person's arm while pressing the strip: co-contracted. A person pressing
+~10 N down while following a curve stiffens the arm: endpoint stiffness rises several-fold with
+co-contraction and with voluntary force (Gomi & Osu 1998; Perreault, Kirsch & Crago 2004)."""
+
+PROFILES = ("channel", "flat", "crown")
+"""The strip's cross-section models (module docstring); ``"channel"`` is the paper's."""
 
 _BALL, _STRIP, _FIXTURE = 1, 2, 4  # contact bits: the ball touches strip and fixture only
 
@@ -122,13 +156,19 @@ class AdhesiveStripParams:
     """Dimensions (m), forces (N), materials and contact parameters of the scene (see the module
     docstring for where each value comes from)."""
 
+    strip_profile: str = "channel"  # one of PROFILES
     strip_width: float = 0.010
-    crown_height: float = 0.001
+    tape_thickness: float = 0.002
+    channel_recess: float = 0.001  # channel profile: seated tape top below the channel edges
+    crown_height: float = 0.001  # crown profile only
+    ramp_radius: float = 0.013  # flat and channel profiles: the segments' end ramps
     seat_travel: float = 0.002
+    lead_in: float = 0.001  # e_0: how deep the unpressed tape's sides already are in the fit
     segment_length: float = 0.010
-    segment_mass: float = 6e-4  # kg
-    segment_armature: float = 0.2  # kg, numerical (module docstring)
-    press_fit_per_length: float = 400.0  # N/m (0.4 N/mm)
+    segment_mass: float = 2.8e-4  # kg
+    segment_armature: float = 0.2  # kg per stage, numerical (module docstring)
+    press_fit_per_length: float = 400.0  # N/m (0.4 N/mm): the force that pushes a segment home
+    press_fit_stages: int = 4  # 1 = a constant resistance (module docstring)
     arc_radius: float = 0.25
     channel_length: float = 0.20
     clamp_length: float = 0.015
@@ -151,8 +191,19 @@ class AdhesiveStripParams:
     clamp_gap: float = 0.001  # m, how close the teacher brings the ball to a clamp's face
 
     def __post_init__(self) -> None:
+        if self.strip_profile not in PROFILES:
+            raise ValueError(f"strip_profile must be one of {', '.join(PROFILES)}, got "
+                             f"{self.strip_profile!r}")
         if not 0 < self.crown_height < self.strip_width / 2:
             raise ValueError("crown_height must be in (0, strip_width / 2)")
+        if not 0 <= self.channel_recess < self.ball_diameter / 2:
+            raise ValueError("channel_recess must be in [0, ball_diameter / 2)")
+        if not 0 < self.seat_travel:
+            raise ValueError("seat_travel must be positive")
+        if not 0 <= self.lead_in < self.tape_thickness:
+            raise ValueError("lead_in must be in [0, tape_thickness)")
+        if self.press_fit_stages < 1:
+            raise ValueError(f"press_fit_stages must be at least 1, got {self.press_fit_stages}")
         if self.n_segments < 1:
             raise ValueError("the channel is too short for one segment between the clamps")
 
@@ -163,19 +214,51 @@ class AdhesiveStripParams:
         return (w * w / 4 + h * h) / (2 * h)
 
     @property
+    def recess(self) -> float:
+        """How far the seated tape's edges lie below the fixture surface (m): ``channel_recess``
+        in the channel, 0 for the flat tape and the crown (edges flush)."""
+        return self.channel_recess if self.strip_profile == "channel" else 0.0
+
+    @property
+    def seated_top(self) -> float:
+        """Height of the seated tape's highest point above the fixture surface (m): the crown's
+        apex, the flat tape's top (0), or minus the channel's recess."""
+        return self.crown_height if self.strip_profile == "crown" else -self.recess
+
+    @property
     def n_segments(self) -> int:
         return round((self.channel_length - 2 * self.clamp_length) / self.segment_length)
 
     @property
     def press_fit(self) -> float:
-        """Nominal press-fit force per segment (N)."""
+        """Nominal press-fit force per segment (N), ``F_fit``: what pushes it home."""
         return self.press_fit_per_length * self.segment_length
+
+    def stage_resistance(self) -> np.ndarray:
+        """Each stage's share of ``F_fit`` (stages, top first): the mean over the stage of
+        ``min(1, (e_0 + x) / t)`` (module docstring), or 1 for a single stage (constant)."""
+        n = self.press_fit_stages
+        if n == 1:
+            return np.ones(1)
+        e0, t = self.lead_in, self.tape_thickness
+        full = t - e0  # depth from which the whole thickness is engaged
+
+        def integral(a: float, b: float) -> float:  # of min(1, (e0 + x) / t) over [a, b]
+            m = min(max(full, a), b)
+            return ((e0 + m) ** 2 - (e0 + a) ** 2) / (2 * t) + (b - m)
+
+        edges = np.linspace(0.0, self.seat_travel, n + 1)
+        return np.array([integral(a, b) / (b - a) for a, b in itertools.pairwise(edges)])
 
     @property
     def arc_centre(self) -> np.ndarray:
         """Centre of the channel's arc (base frame x, y); the arc bulges toward -x."""
         return np.array([self.arc_middle[0] + self.arc_radius, self.arc_middle[1]])
 
+    def sag(self, half_length: float) -> float:
+        """How far a chord's ends, ``half_length`` from its middle along the tangent, lie off the
+        arc (m): ``x^2 / (2 R)``."""
+        return half_length * half_length / (2 * self.arc_radius)
 
 
 @dataclass(frozen=True)
@@ -234,8 +317,10 @@ def _yaw_quat(tangent) -> list[float]:
 
 
 def segment_joint_names(params: AdhesiveStripParams) -> list[str]:
-    """Names of the segments' slide joints, start end first."""
-    return [f"strip_seg{i}" for i in range(params.n_segments)]
+    """Names of the segments' stage joints (module docstring), start end first, each segment's
+    stages top first: ``strip_seg<i>_<k>``."""
+    return [f"strip_seg{i}_{k}" for i in range(params.n_segments)
+            for k in range(params.press_fit_stages)]
 
 
 def add_fixture(spec, params: AdhesiveStripParams, sample: TrialSample | None = None) -> None:
@@ -269,40 +354,77 @@ def add_fixture(spec, params: AdhesiveStripParams, sample: TrialSample | None = 
                       size=[params.clamp_width / 2, cl / 2, params.clamp_height / 2],
                       pos=[x, y, zs + params.clamp_height / 2], quat=_yaw_quat(t),
                       rgba=[0.3, 0.3, 0.35, 1.0], **fixture)
-    r = params.crown_radius
-    for i, name in enumerate(segment_joint_names(params)):
+    stages = params.press_fit_stages
+    step = params.seat_travel / stages
+    share = params.stage_resistance()
+    names = segment_joint_names(params)
+    bottom = {"solref_limit": list(params.solref), "solimp_limit": list(params.solimp)}
+    # a stage's end is no contact: the stiffest limit the integrator takes (two time steps, full
+    # impedance from the start); the last stage's is the channel bottom, a contact
+    stage_end = {"solref_limit": [2e-3 / N_SUBSTEPS, 1.0],
+                 "solimp_limit": [0.99, 0.99, 0.001, 0.5, 2.0]}
+    for i in range(params.n_segments):
         (x, y), t = centreline(params, cl + (i + 0.5) * L, sample)
         # gravcomp: the strip's weight rests on the channel mouth, as the press fit does
-        seg = spec.worldbody.add_body(name=f"seg{i}", pos=[x, y, zs], quat=_yaw_quat(t),
+        seg = spec.worldbody.add_body(name=f"seg{i}_0", pos=[x, y, zs], quat=_yaw_quat(t),
                                       gravcomp=1.0)
-        seg.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1],
-                      range=[-params.seat_travel, 0.0], limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-                      frictionloss=float(press[i]), armature=params.segment_armature,
-                      solref_friction=[2e-3 / N_SUBSTEPS, 1.0],
-                      solimp_friction=[0.9999, 0.9999, 0.001, 0.5, 2.0],
-                      solref_limit=list(params.solref),
-                      solimp_limit=list(params.solimp))
-        # unpressed: crown apex at seat_travel + crown_height above the surface
-        g = seg.add_geom(name=f"seg{i}_crown", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-                         size=[r, L / 2, 0],
-                         pos=[0, 0, params.seat_travel + params.crown_height - r],
-                         quat=[math.sqrt(0.5), math.sqrt(0.5), 0.0, 0.0],  # axis along body +y
-                         contype=_STRIP, conaffinity=_BALL, friction=[mu, 0.005, 1e-4],
-                         rgba=[0.9, 0.85, 0.3, 1.0] if i % 2 else [0.85, 0.75, 0.2, 1.0], **hard)
-        g.mass = params.segment_mass
+        for k in range(stages):
+            if k:
+                seg = seg.add_body(name=f"seg{i}_{k}", gravcomp=1.0)
+            seg.add_joint(name=names[i * stages + k], type=mujoco.mjtJoint.mjJNT_SLIDE,
+                          axis=[0, 0, 1], range=[-step, 0.0],
+                          limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+                          frictionloss=float(press[i] * share[k]),
+                          armature=params.segment_armature,
+                          solref_friction=[2e-3 / N_SUBSTEPS, 1.0],
+                          solimp_friction=[0.9999, 0.9999, 0.001, 0.5, 2.0],
+                          **(bottom if k == stages - 1 else stage_end))
+            if k < stages - 1:  # the stages above the last carry a share of the tape's mass
+                seg.explicitinertial = True
+                seg.mass, seg.inertia = params.segment_mass / stages, [1e-9] * 3
+        strip = {"contype": _STRIP, "conaffinity": _BALL, "friction": [mu, 0.005, 1e-4],
+                 "rgba": [0.9, 0.85, 0.3, 1.0] if i % 2 else [0.85, 0.75, 0.2, 1.0], **hard}
+        shapes = _segment_geoms(params, f"seg{i}")
+        for g in shapes:
+            geom = seg.add_geom(**g, **strip)
+            geom.mass = params.segment_mass / stages / len(shapes)
+
+
+def _segment_geoms(params: AdhesiveStripParams, name: str) -> list[dict]:
+    """The collision shapes of one unpressed segment in its body frame (module docstring): the
+    crown's capsule along the strip, or the flat tape's box with a ramp cylinder across each
+    end, narrowed by the chord's sag so that nothing reaches past the channel's edges."""
+    import mujoco
+
+    L, w = params.segment_length, params.strip_width
+    top = params.seat_travel + params.seated_top  # above the surface, unpressed
+    if params.strip_profile == "crown":
+        r = params.crown_radius
+        return [{"name": f"{name}_crown", "type": mujoco.mjtGeom.mjGEOM_CAPSULE,
+                 "size": [r, L / 2, 0], "pos": [0, 0, top - r],
+                 "quat": [math.sqrt(0.5), math.sqrt(0.5), 0.0, 0.0]}]  # axis along body +y
+    rho, t = params.ramp_radius, params.tape_thickness
+    across = [math.sqrt(0.5), 0.0, math.sqrt(0.5), 0.0]  # cylinder axis along body +x
+    half_ramp = w / 2 - params.sag(L / 2 + rho)
+    tape = {"name": f"{name}_tape", "type": mujoco.mjtGeom.mjGEOM_BOX,
+            "size": [w / 2 - params.sag(L / 2), L / 2, t / 2], "pos": [0, 0, top - t / 2]}
+    return [tape] + [{"name": f"{name}_ramp{j}", "type": mujoco.mjtGeom.mjGEOM_CYLINDER,
+                      "size": [rho, half_ramp, 0], "pos": [0, side * L / 2, top - rho],
+                      "quat": across} for j, side in enumerate((-1, 1))]
 
 
 def seating(scene: SceneView, params: AdhesiveStripParams) -> np.ndarray:
     """How far each segment is pressed in, as a fraction of ``seat_travel`` (1 = on the channel
-    bottom), from the scene's segment joints."""
-    return -scene.joint_positions(segment_joint_names(params)) / params.seat_travel
+    bottom), from the scene's segment joints (the sum of each segment's stages)."""
+    q = scene.joint_positions(segment_joint_names(params))
+    return -q.reshape(params.n_segments, params.press_fit_stages).sum(axis=1) / params.seat_travel
 
 
 def _judge(record: EpisodeRecord, scene: SceneView, params: AdhesiveStripParams,
            sample: TrialSample) -> Judgement:
     depth = seating(scene, params)
     seated = depth >= 1.0 - params.seat_tolerance / params.seat_travel
-    touching = record.p[:, 2] < params.surface_height + params.seat_travel + params.crown_height \
+    touching = record.p[:, 2] < params.surface_height + params.seat_travel + params.seated_top \
         + 1e-3
     lateral = np.abs(lateral_deviation(record.p[touching], params, sample))
     max_lateral = float(lateral.max()) if lateral.size else 0.0
@@ -314,7 +436,7 @@ def _judge(record: EpisodeRecord, scene: SceneView, params: AdhesiveStripParams,
         reason=", ".join(why) or None,
         measurements={"seated": [bool(x) for x in seated], "seated_fraction": float(seated.mean()),
                       "seating": [round(float(x), 4) for x in depth], "max_lateral": max_lateral,
-                      "off_strip": bool(off)})
+                      "off_strip": bool(off), "task_done": not why})
 
 
 def start_pose(params: AdhesiveStripParams) -> tuple[np.ndarray, np.ndarray]:
@@ -337,16 +459,16 @@ def demonstration_waypoints(params: AdhesiveStripParams) -> list:
     ``clamp_gap`` short of the end clamp (the ball is then still over the last segment, which
     sits against the clamp), then lift off.
 
-    The hand aims 1 mm below the seated crown (its spring then adds to the push, as the peg's
-    teacher aims below the bottom).
+    The hand aims 1 mm below the seated tape's top (its spring then adds to the push, as the
+    peg's teacher aims below the bottom).
     """
 
     zs = params.surface_height
-    z_press = zs + params.crown_height - 0.001
+    z_press = zs + params.seated_top - 0.001
     push = (0.0, 0.0, -params.press_force)
     s0, s1 = _run_ends(params)
     (x0, y0), _ = centreline(params, s0)
-    wps = [Waypoint((x0, y0, zs + params.seat_travel + params.crown_height + 0.003), TOOL_DOWN,
+    wps = [Waypoint((x0, y0, zs + params.seat_travel + params.seated_top + 0.003), TOOL_DOWN,
                     duration=2.0, hold=0.3),
            Waypoint((x0, y0, z_press), TOOL_DOWN, duration=1.5, push=push, hold=0.7)]
     n = max(math.ceil((s1 - s0) / params.stroke_length), 1)

@@ -16,8 +16,18 @@ the person is a model of a human arm holding the robot:
   ``F_h = K_h (x_plan - x) + D_h (v_plan - v) + F_push`` (and the rotational analogue), with
   ``K_h`` of a relaxed human arm (a few hundred N/m; Mussa-Ivaldi et al. 1985 measured
   300-1000 N/m endpoint stiffness for relaxed postures).
-- **Tremor**: physiological tremor, band-limited Gaussian noise in 8-12 Hz with about 0.3 N and
-  0.01 Nm standard deviation, seeded.
+- **Tremor**: physiological tremor, band-limited Gaussian noise in 8-12 Hz with 0.3 N and
+  0.01 Nm standard deviation, seeded (a declared knob, ``tremor_force``). Postural hand tremor
+  peaks at 0.0015-0.035 g near 7-10 Hz, typically 0.01 g (A Normative Study of Postural Tremor
+  of the Hand, Arch Neurol 1982;39:358, 97 subjects): on the 3.5 kg of a forearm and hand about
+  0.24 N RMS typical and 0.85 N at the range's top, so 0.3 N is a typical person and 1-1.5 N
+  beyond the top (an anxious or tired one).
+- **Vibration of the arm and the sensor mount**: a real hand-guided F/T record also carries the
+  structure's vibration, which a rigid-joint model lacks; band-limited noise in 12-30 Hz with
+  0.1 N and 0.005 Nm standard deviation (``vibration_force``), the band and level this model's
+  own elastic-joint variant (``robot.panda.PANDA_JOINT_STIFFNESS``) shows at the sensor in
+  contact (0.09-0.14 N RMS), the moment that force at a 50 mm tool lever. Drawn after every
+  other random quantity of the plan, so the plan is otherwise that of an arm without it.
 
 This module is independent of the simulator; :func:`record_demonstration` couples it to a robot
 that supports hand guiding (``SimulatedPanda.hand_guide_step``). A task provides only its
@@ -95,6 +105,9 @@ class HumanArm:
     tremor_force: float = 0.3  # N, std
     tremor_moment: float = 0.01  # Nm, std
     tremor_band: tuple[float, float] = (8.0, 12.0)  # Hz
+    vibration_force: float = 0.1  # N, std (module docstring)
+    vibration_moment: float = 0.005  # Nm, std
+    vibration_band: tuple[float, float] = (12.0, 30.0)  # Hz
     speed_variation: float = 0.15  # relative std of segment durations
     push_rise_time: float = 0.175  # s, onset to full push (class docstring)
     push_release_time: float = 0.245  # s, full push to released
@@ -114,7 +127,8 @@ class GuidingPlan:
     """The person's intended TCP trajectory and push, sampled at ``dt`` from waypoints.
 
     Arrays: ``t`` (T,), ``positions`` (T, 3), ``velocities`` (T, 3), ``quaternions`` (T, 4),
-    ``angular_velocities`` (T, 3), ``push`` (T, 3), ``tremor`` (T, 6). ``push_changes`` lists
+    ``angular_velocities`` (T, 3), ``push`` (T, 3), ``tremor`` (T, 6), ``vibration`` (T, 6: the
+    arm's and the sensor mount's, module docstring). ``push_changes`` lists
     every change of the push as ``(start, duration)`` (s): the minimum-jerk ramp leaves the old
     push at ``start`` and reaches the new one at ``start + duration`` (unless the next change
     comes first and takes over from where the ramp got to).
@@ -127,6 +141,7 @@ class GuidingPlan:
     angular_velocities: np.ndarray
     push: np.ndarray
     tremor: np.ndarray
+    vibration: np.ndarray
     arm: HumanArm = field(default_factory=HumanArm)
     push_changes: tuple[tuple[float, float], ...] = ()
 
@@ -137,8 +152,9 @@ class GuidingPlan:
         """Join ``waypoints`` from the start pose by minimum-jerk segments with seeded speed
         variation, tremor and push timing; ``settle`` (s) of stillness is added at both ends.
 
-        The push timing is drawn last, so the speed factors and the tremor are those the same
-        generator gives a plan whose pushes are steps."""
+        The push timing is drawn after the speed factors and the tremor, and the vibration
+        last, so the earlier draws are those the same generator gives a plan whose pushes are
+        steps, or one without vibration."""
         if not waypoints:
             raise ValueError("a guiding plan needs at least one waypoint")
         p0 = np.asarray(start_position, float)
@@ -154,8 +170,10 @@ class GuidingPlan:
         pieces.append(_hold(p0, q0, np.zeros(3), settle, dt))
         pos, vel, quat, omega, steps = (np.concatenate(x) for x in zip(*pieces))
         n = len(pos)
-        tremor = _tremor(n, dt, arm, rng)
+        tremor = _band_noise(n, dt, arm.tremor_band, arm.tremor_force, arm.tremor_moment, rng)
         push, changes = _ramp_push(steps, arm, rng, dt)
+        vibration = _band_noise(n, dt, arm.vibration_band, arm.vibration_force,
+                                arm.vibration_moment, rng)
         return cls(
             t=np.arange(n) * dt,
             positions=pos,
@@ -164,6 +182,7 @@ class GuidingPlan:
             angular_velocities=omega,
             push=push,
             tremor=tremor,
+            vibration=vibration,
             arm=arm,
             push_changes=changes,
         )
@@ -174,10 +193,11 @@ class GuidingPlan:
         measured TCP pose ``(p, q)`` and twist ``(v, w)``."""
         a = self.arm
         force = (a.stiffness * (self.positions[i] - p) + a.damping * (self.velocities[i] - v)
-                 + self.push[i] + self.tremor[i, :3])
+                 + self.push[i] + self.tremor[i, :3] + self.vibration[i, :3])
         dq = quat_mul(self.quaternions[i], quat_conj(q))
         moment = (a.rot_stiffness * quat_to_rotvec(dq)
-                  + a.rot_damping * (self.angular_velocities[i] - w) + self.tremor[i, 3:])
+                  + a.rot_damping * (self.angular_velocities[i] - w) + self.tremor[i, 3:]
+                  + self.vibration[i, 3:])
         return np.concatenate([force, moment])
 
 
@@ -231,12 +251,15 @@ def _segment(p0, q0, p1, q1, duration, push, dt):
     return pos, vel, quat, omega, np.tile(push, (n, 1))
 
 
-def _tremor(n: int, dt: float, arm: HumanArm, rng: np.random.Generator) -> np.ndarray:
+def _band_noise(n: int, dt: float, band: tuple[float, float], force: float, moment: float,
+                rng: np.random.Generator) -> np.ndarray:
+    """Gaussian noise (n, 6) band-limited to ``band`` (Hz; a zero-phase 2nd-order Butterworth
+    band-pass), scaled to standard deviations ``force`` (N, three axes) and ``moment`` (Nm)."""
     white = rng.normal(size=(n + 2000, 6))
-    sos = butter(2, arm.tremor_band, btype="bandpass", fs=1.0 / dt, output="sos")
-    band = sosfiltfilt(sos, white, axis=0)[1000:-1000]
-    band /= band.std(axis=0, keepdims=True)
-    return band * np.array([arm.tremor_force] * 3 + [arm.tremor_moment] * 3)
+    sos = butter(2, band, btype="bandpass", fs=1.0 / dt, output="sos")
+    noise = sosfiltfilt(sos, white, axis=0)[1000:-1000]
+    noise /= noise.std(axis=0, keepdims=True)
+    return noise * np.array([force] * 3 + [moment] * 3)
 
 
 def record_demonstration(robot, plan: GuidingPlan, *, task: str, notes: str = "",
