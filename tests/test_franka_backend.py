@@ -127,7 +127,8 @@ def test_the_readmes_first_motion_runs_as_written(franka_sim, capsys):
     with FR3Robot(FrankaConfig("127.0.0.1", realtime=False)) as robot:  # franka-sim's start
         robot.move_to_joint_positions([0.0, 0.0, 0.0, -1.57, 0.0, 1.57, 0.785])
     namespace: dict = {}
-    exec(compile(code.replace("172.16.0.2", "127.0.0.1"), "README.md", "exec"), namespace)
+    exec(compile(code.replace("172.16.0.2", "127.0.0.1"), "README.md", "exec"),  # noqa: S102
+         namespace)  # the README's own code, run as a reader would
     robot, p0 = namespace["robot"], namespace["p0"]
     assert robot.error is None, robot.error_message
     np.testing.assert_allclose(robot.read_state().p - p0, [0.02, 0.0, 0.0], atol=1.5e-3)

@@ -72,8 +72,8 @@ from contact_skills.runtime.stiffness import parse_stiffness
 from contact_skills.runtime.task import Task, get_task
 from contact_skills.spatial import angular_velocity
 
-__all__ = ["DEFAULT_MARGIN", "CheckResult", "check_dmp", "commanded_poses", "joint_targets",
-           "plot_check", "scaled_spec"]
+__all__ = ["DEFAULT_MARGIN", "CheckResult", "check_dmp", "check_stiffness_range",
+           "commanded_poses", "joint_targets", "plot_check", "scaled_spec"]
 
 DEFAULT_MARGIN = 0.8
 """Fraction of each FCI limit a checked command may use."""
@@ -185,13 +185,14 @@ NO_TERMINATION = TerminationRule(position=math.inf, orientation=math.inf, force=
 def commanded_poses(reference, stiffness: ArrayLike | None = None,
                     f_ext: str | ArrayLike = "zero",
                     wrench_cutoff: float | None = DEFAULT_WRENCH_CUTOFF,
-                    limits: GainLimits = PAPER_LIMITS,
+                    limits: GainLimits = PAPER_LIMITS, toward: ArrayLike | None = None,
                     ) -> tuple[NDArray[np.float64], NDArray[np.float64], str]:
     """The commanded poses ``X_c`` (T, 3), (T, 4) for a reference and the assumption in words.
 
     ``stiffness=None``: ``X_c = X_d`` (``F_ext = F_d``). Otherwise the execution loop at
     ``K = stiffness`` (inside ``limits``) on a robot that reads ``F_ext`` per ``f_ext`` (module
-    docstring).
+    docstring); with ``toward``, that stiffness requested from the first cycle on, which the
+    loop's gain limiter reaches from ``stiffness`` at the rates of ``limits``.
     """
     p_d = np.asarray(reference.positions, float)
     q_d = np.asarray(reference.quaternions, float)
@@ -214,6 +215,8 @@ def commanded_poses(reference, stiffness: ArrayLike | None = None,
     robot = ReplayRobot(F, p_d[0], q_d[0], dt=float(reference.t[1] - reference.t[0]))
     ex = Execution(robot, reference, parse_stiffness(stiffness), limits=limits,
                    termination=NO_TERMINATION, wrench_cutoff=wrench_cutoff)
+    if toward is not None:
+        ex.request_stiffness(parse_stiffness(toward))
     ex.run()
     if ex.reason is not None:
         raise ValueError(f"the check's replay stopped at cycle {ex.k}: {ex.reason}")
@@ -304,7 +307,7 @@ def check_dmp(dmp: ContactDMP, task: str | Task, stiffness: ArrayLike | None = N
               margin: float = DEFAULT_MARGIN, f_ext: str | ArrayLike = "zero",
               wrench_cutoff: float | None = DEFAULT_WRENCH_CUTOFF, limit_rate: bool = True,
               cutoff_frequency: float = K_DEFAULT_CUTOFF_FREQUENCY,
-              robot: str = "panda") -> CheckResult:
+              robot: str = "panda", toward: ArrayLike | None = None) -> CheckResult:
     """Predict the FCI errors of executing ``dmp`` on ``task`` (module docstring).
 
     Parameters
@@ -325,6 +328,9 @@ def check_dmp(dmp: ContactDMP, task: str | Task, stiffness: ArrayLike | None = N
         checks apply to what the robot receives.
     robot
         Whose limits apply (module docstring): ``"panda"`` (default) or ``"fr3"``.
+    toward
+        With ``stiffness``: the stiffness requested from the start, reached from ``stiffness``
+        at the task's rate limits (:func:`check_stiffness_range`).
     """
     mod = get_task(task)
     robot_name = robot_model(robot).name  # an unknown robot fails here, before any work
@@ -332,8 +338,10 @@ def check_dmp(dmp: ContactDMP, task: str | Task, stiffness: ArrayLike | None = N
     K = None if stiffness is None else parse_stiffness(stiffness)
     if K is not None and not mod.limits.contains(K):
         raise ValueError(f"stiffness {K.tolist()} is outside the gain limits of {mod.name}")
+    if toward is not None and K is None:
+        raise ValueError("a stiffness to move toward needs the stiffness it starts from")
     ref = dmp.rollout(dt=fci.DT)
-    p, q, words = commanded_poses(ref, K, f_ext, wrench_cutoff, mod.limits)
+    p, q, words = commanded_poses(ref, K, f_ext, wrench_cutoff, mod.limits, toward)
     if limit_rate or cutoff_frequency < K_MAX_CUTOFF_FREQUENCY:
         p, q = received_poses(p, q, limit_rate=limit_rate, cutoff_frequency=cutoff_frequency,
                               robot=robot)
@@ -363,6 +371,8 @@ def check_dmp(dmp: ContactDMP, task: str | Task, stiffness: ArrayLike | None = N
             violations.append((float(t[ks_arr[s]]), name, peak[0], peak[1]))
     violations.sort(key=lambda v: (v[0], fci.ERROR_NAMES.index(v[1])))
     k_label = "" if K is None else f" at K = {_k_label(K)}"
+    if toward is not None:
+        k_label += f" moving toward {_k_label(parse_stiffness(toward))}"
     if not violations:
         verdict = (f"OK: no {robot_name} FCI limit above {margin:.0%} of its "
                    f"value{k_label} "
@@ -378,6 +388,29 @@ def check_dmp(dmp: ContactDMP, task: str | Task, stiffness: ArrayLike | None = N
                        joints=jq, rates=rates, limits=spec, margin=float(margin),
                        stiffness=None if K is None else K.tolist(), assumption=words,
                        meta={"task": mod.name, "n_basis": int(dmp.n_basis)}, robot=robot)
+
+
+def check_stiffness_range(dmp: ContactDMP, task: str | Task, stiffness: ArrayLike,
+                          **kwargs: Any) -> list[CheckResult]:
+    """The check (:func:`check_dmp`, ``kwargs`` as there) at every stiffness a policy could set
+    during the motion, not only at its start: at ``stiffness`` itself, then from it toward each
+    corner of the task's gain range (``K^p`` and ``K^o`` each at its lower or upper limit),
+    requested from the first cycle. The gain limiter moves the stiffness there at its fastest
+    rate, so these are the extreme schedules a policy (or a training's exploration) can
+    produce; with ``F_ext = 0`` a lower stiffness lets ``F_d`` drive a larger and faster
+    admittance motion, and a motion a policy may reach in the middle of an episode is checked
+    before the first command. Returns the five results, the start's first; a corner whose
+    reference leaves the arm's reach is a ``ValueError`` naming it."""
+    mod = get_task(task)
+    lim = mod.limits
+    results = [check_dmp(dmp, mod, stiffness, **kwargs)]
+    for kp in (lim.kp_min, lim.kp_max):
+        for ko in (lim.ko_min, lim.ko_max):
+            try:
+                results.append(check_dmp(dmp, mod, stiffness, toward=(kp, ko), **kwargs))
+            except ValueError as e:
+                raise ValueError(f"toward K = ({kp:g} N/m, {ko:g} Nm/rad): {e}") from None
+    return results
 
 
 def _k_label(K: NDArray) -> str:

@@ -766,7 +766,8 @@ def _execute_on_robot(dmp_id: int, stiffness: str | None, policy: int | None, n:
             source = PolicyStiffness(store.get_checkpoint(policy)["path"])
             condition = "SAC" if condition == "fixed" else condition  # as in simulation
         K0 = [float(k) for k in source.initial(task)]
-        verdict = hw.preflight(skill, task, K0, target.kind, force=force)
+        verdict = hw.preflight(skill, task, K0, target.kind, force=force,
+                               policy=policy is not None)
         episodes: list[int] = []
         with hw.connect(target, sensor, tcp=tcp, guard=guard, realtime=realtime) as arm:
             hw.check_start(arm, skill, force=force)
@@ -1000,7 +1001,7 @@ def _train_on_robot(dmp: int | None, steps: int, seed: int, resume: int | None,
         task = get_task(store.dmp_info(dmp_id)["task"])
         skill = store.get_dmp(dmp_id)
         K0 = env_kwargs.get("K0", task.stiffness)
-        verdict = hw.preflight(skill, task, K0, target.kind, force=force)
+        verdict = hw.preflight(skill, task, K0, target.kind, force=force, policy=True)
         folder = run_dir or (None if resume is not None
                              else Path("runs") / f"{task.name}-{target.kind}-{int(time.time())}")
 
@@ -1298,8 +1299,10 @@ def reproduce(
 
 
 from contact_skills.cli_robot import robot_app  # noqa: E402  (after the helpers it imports lazily)
+from contact_skills.cli_study import study_app  # noqa: E402
 
 app.add_typer(robot_app)
+app.add_typer(study_app)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -274,13 +274,22 @@ def start_distance(dmp, p: np.ndarray) -> float:
     return float(np.linalg.norm(np.asarray(p) - dmp.x0))
 
 
-def preflight(dmp, task, K0, robot_kind: str, *, force: bool = False):
+def preflight(dmp, task, K0, robot_kind: str, *, force: bool = False,
+              policy: bool = False):
     """The pre-flight check (:func:`~contact_skills.check.check_dmp`) of ``dmp`` at ``K0`` with
-    the limits of the robot that will run it; a failed check is a ``ValueError`` unless
-    ``force``. Returns the :class:`~contact_skills.check.CheckResult`."""
-    from contact_skills.check import check_dmp
+    the limits of the robot that will run it; with ``policy`` (a policy or a training sets the
+    stiffness) at every stiffness it could reach too
+    (:func:`~contact_skills.check.check_stiffness_range`). A failed check is a ``ValueError``
+    unless ``force``; a reference out of the arm's reach is one always. Returns the first failed :class:`~contact_skills.check.CheckResult`, or
+    the check at ``K0``."""
+    from contact_skills.check import check_dmp, check_stiffness_range
 
-    verdict = check_dmp(dmp, task, K0, robot=robot_kind)
+    try:
+        results = (check_stiffness_range(dmp, task, K0, robot=robot_kind) if policy
+                   else [check_dmp(dmp, task, K0, robot=robot_kind)])
+    except ValueError as e:  # the reference leaves the arm's reach: nothing to force
+        raise ValueError(f"pre-flight check: {e}") from None
+    verdict = next((r for r in results if not r.ok), results[0])
     if not verdict.ok and not force:
         raise ValueError(f"pre-flight check: {verdict.verdict} (run 'contact-skills check', "
                          "or --force to run anyway)")
