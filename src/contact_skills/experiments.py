@@ -158,6 +158,9 @@ class Settings:
     sensitivity_methods
         The methods the sensitivity sweep runs (``"100 basis"``... for the peg, ``"low"``,
         ``"middle"``, ``"high"`` for the strip); ``None``: all of the table's.
+    sensitivity_knobs
+        The knobs (:data:`~contact_skills.knobs.KNOBS` keys) the sensitivity sweep varies;
+        ``None``: all of them.
     validation_trials
         Validation trials (seed ``seed + 2``, the first demonstration) per candidate of the
         baseline searches (:func:`stage_baselines`); 0 skips the stage.
@@ -195,6 +198,7 @@ class Settings:
     wrench_cutoff: float | None = DEFAULT_WRENCH_CUTOFF
     sensitivity_trials: int = 20
     sensitivity_methods: tuple[str, ...] | None = None
+    sensitivity_knobs: tuple[str, ...] | None = None
     validation_trials: int = 20
     baseline_tasks: tuple[str, ...] = ("adhesive-strip", "peg-in-hole")
     peg_offsets: tuple[float, ...] = (0.0, 0.0005, 0.001, 0.002)
@@ -527,10 +531,13 @@ def _summary(store: Store, cond: Condition, settings: Settings, ran: int, second
     ordered = [rows[i] for i in sorted(rows)]
     successes = sum(r["success"] for r in ordered)
     failures = Counter(_failure(r) for r in ordered if not r["success"])
-    # a success by the task's rule whose episode still ended early (the peg's paper rule counts
-    # an inserted peg whatever happened after): reported beside the rate
+    # a success by the task's rule whose episode still ended early (with error_is_failure off,
+    # the peg's depth rule counts an inserted peg whatever happened after): beside the rate
     not_completed = Counter(_ending(r) for r in ordered
                             if r["success"] and r["outcome"] != "finished")
+    # robot errors, told apart by whether the task was already done when the robot stopped
+    errors = [r for r in ordered if r["outcome"] == "error"]
+    after = sum(bool(r["metadata"].get("info", {}).get("task_done")) for r in errors)
     return {"condition": cond.name, "method": cond.method, "task": cond.task,
             "dmp_id": cond.dmp_id, "n_basis": int(store.dmp_info(cond.dmp_id)["n_basis"]),
             "stiffness": list(cond.stiffness), "offset_y": cond.offset_y,
@@ -539,6 +546,7 @@ def _summary(store: Store, cond: Condition, settings: Settings, ran: int, second
             "success_rate": successes / len(ordered) if ordered else float("nan"),
             "failures": dict(failures.most_common()),
             "successes_not_completed": dict(not_completed.most_common()),
+            "errors_before_task": len(errors) - after, "errors_after_task": after,
             "episode_ids": [r["id"] for r in ordered],
             "trial_successes": [bool(r["success"]) for r in ordered], "ran": ran,
             "seconds": seconds}
@@ -564,6 +572,8 @@ def _aggregate(summaries: list[dict[str, Any]], seeds: list[int]) -> dict[str, A
     return {**first, "n": n, "successes": k, "success_rate": k / n if n else float("nan"),
             "failures": dict(failures.most_common()),
             "successes_not_completed": dict(errors_when_done.most_common()),
+            "errors_before_task": sum(r.get("errors_before_task", 0) for r in summaries),
+            "errors_after_task": sum(r.get("errors_after_task", 0) for r in summaries),
             "episode_ids": [i for r in summaries for i in r["episode_ids"]],
             "trial_successes": [k for r in summaries for k in r["trial_successes"]],
             "ran": sum(r["ran"] for r in summaries),
@@ -1160,7 +1170,9 @@ def stage_sensitivity(store: Store, dmps: dict[str, Any], settings: Settings, *,
                   for m in _STRIP_METHODS])
     if settings.sensitivity_methods is not None:
         methods = [m for m in methods if m[1] in settings.sensitivity_methods]
-    cells = [(which, value, task, method, dmp_id, K) for which in KNOBS for value in which.values
+    swept = [k for k in KNOBS if settings.sensitivity_knobs is None
+             or k.key in settings.sensitivity_knobs]
+    cells = [(which, value, task, method, dmp_id, K) for which in swept for value in which.values
              for task, method, dmp_id, K in methods if task in which.tasks]
     # the teacher knobs' demonstrations first, in parallel (they are most of the stage's
     # serial work); each cell's DMP is then fitted in cell order, as when run one by one
@@ -1451,10 +1463,11 @@ def _figures(store: Store, results: dict[str, Any], settings: Settings, out: Pat
     figs["peg_paths"] = plots.plot_paths_3d(
         demo.positions, {f"DMP, {n:,} basis": r.positions for n, r in rollouts.items()},
         fig_dir / "peg_paths_3d.png")
-    figs["peg_forces"] = plots.plot_force_fits(
-        demo.t - demo.t[0], demo.wrenches,
-        {f"DMP, {n:,} basis": (r.t, r.wrenches) for n, r in rollouts.items()},
-        fig_dir / "peg_force_fits.png")
+    fits = {f"DMP, {n:,} basis": (r.t, r.wrenches) for n, r in rollouts.items()}
+    figs["peg_forces"] = plots.plot_force_fits(demo.t - demo.t[0], demo.wrenches, fits,
+                                               fig_dir / "peg_force_fits.png")
+    figs["peg_force_spectra"] = plots.plot_force_spectra(demo.t - demo.t[0], demo.wrenches, fits,
+                                                         fig_dir / "peg_force_spectra.png")
     sac = results["sac"]
     runs = sac.get("runs", [sac])
     if len(runs) > 1:

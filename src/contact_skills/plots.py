@@ -34,6 +34,7 @@ __all__ = [
     "plot_check",
     "plot_force_error_y",
     "plot_force_fits",
+    "plot_force_spectra",
     "plot_learning_curve",
     "plot_learning_curves",
     "plot_offset_sweep",
@@ -108,6 +109,36 @@ def plot_force_fits(t_raw: ArrayLike, raw_wrench: ArrayLike,
     axs[0, 0].set_title("Force: demonstration and DMP force references (TCP frame)")
     axs[0, 0].legend(loc="best", fontsize=8)
     axs[-1, 0].set_xlabel("time [s]")
+    return _save(fig, path)
+
+
+def plot_force_spectra(t_raw: ArrayLike, raw_wrench: ArrayLike,
+                       fits: Mapping[str, tuple[ArrayLike, ArrayLike]], path: str | Path,
+                       axes: Sequence[int] = (0, 2)) -> Path:
+    """Amplitude spectra of the demonstrated wrench at the sensor and of each DMP's ``F_d``
+    (the inputs of :func:`plot_force_fits`): what of the demonstration's high-frequency content
+    (tremor, vibration, contact transients) each basis count passes on to the controller as a
+    force reference. Welch's estimate (``scipy.signal.welch``, 1 s Hann windows, half overlap)
+    of the mean-removed signal, shown as an RMS amplitude per ``sqrt(Hz)``."""
+    from scipy.signal import welch
+
+    def spectrum(t, w, i):
+        t, w = np.asarray(t, float), np.asarray(w, float)[:, i]
+        fs = 1.0 / float(np.median(np.diff(t)))
+        f, pxx = welch(w - w.mean(), fs=fs, nperseg=min(len(w), round(fs)))
+        return f[1:], np.sqrt(pxx[1:])
+
+    fig, axs = plt.subplots(len(axes), 1, figsize=(9.0, 2.8 * len(axes)), sharex=True,
+                            squeeze=False)
+    for ax, i in zip(axs[:, 0], axes):
+        ax.loglog(*spectrum(t_raw, raw_wrench, i), **RAW)
+        for (label, (t, w)), c in zip(fits.items(), _FIT_COLORS):
+            ax.loglog(*spectrum(t, w, i), color=c, lw=0.9, label=label)
+        ax.set_ylabel(f"{_WRENCH_NAMES[i]} [{'N' if i < 3 else 'Nm'}/$\\sqrt{{Hz}}$]")
+        ax.grid(alpha=0.3, which="both")
+    axs[0, 0].set_title("Force spectra: demonstration at the sensor and DMP force references")
+    axs[0, 0].legend(loc="lower left", fontsize=8)
+    axs[-1, 0].set_xlabel("frequency [Hz]")
     return _save(fig, path)
 
 

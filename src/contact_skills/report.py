@@ -15,8 +15,8 @@ from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
-__all__ = ["PAPER_PEG", "PAPER_STRIP", "summary_paragraph", "table_rows", "wilson",
-           "write_report"]
+__all__ = ["PAPER_PEG", "PAPER_STRIP", "errors_split", "summary_paragraph", "table_rows", "wilson",
+           "write_fidelity_report", "write_report"]
 
 PAPER_PEG = {100: 0.92, 1_000: 0.79, 10_000: 0.50}
 """Table I, peg-in-hole: success by basis count (100 trials each)."""
@@ -227,12 +227,18 @@ def _peg_sac_rows(results: Mapping[str, Any]) -> list[Mapping[str, Any]]:
 
 
 def _failures(results: Mapping[str, Any]) -> str:
-    conds = (list(results["peg"]) + list(results["strip"]) + list(results["sac"]["evaluations"])
-             + list(results["offset_sweep"]) + _peg_sac_rows(results)
-             + [results["auto_basis"]["result"]])
+    return _failures_table(list(results["peg"]) + list(results["strip"])
+                           + list(results["sac"]["evaluations"]) + list(results["offset_sweep"])
+                           + _peg_sac_rows(results) + [results["auto_basis"]["result"]])
+
+
+def _failures_table(conds: Sequence[Mapping[str, Any]]) -> str:
+    """One line per condition (each once): its rate, failures, robot errors before and after
+    the task was done, and successes whose episode ended early."""
     seen, lines = set(), [("| task | DMP basis | method | offset | trials | success | failures "
+                           "| robot errors before / after the task was done "
                            "| successes that ended early |"),
-                          "|---|---:|---|---:|---:|---:|---|---|"]
+                          "|---|---:|---|---:|---:|---:|---|---:|---|"]
     for r in conds:
         key = (r["condition"], r["dmp_id"], r["policy_id"])
         if key in seen:
@@ -242,8 +248,20 @@ def _failures(results: Mapping[str, Any]) -> str:
         early = "; ".join(f"{k}: {v}" for k, v in r.get("successes_not_completed", {}).items())
         lines.append(f"| {r['task']} | {r['n_basis']:,} | {r['method']} | "
                      f"{1e3 * r['offset_y']:g} mm | {r['n']} | {_pct(r['success_rate'])} | "
-                     f"{fails} | {early or 'none'} |")
+                     f"{fails} | {errors_split(r)} | {early or 'none'} |")
     return "\n".join(lines)
+
+
+SPECTRA_CAPTION = ("Their spectra: what of the demonstration's tremor, vibration and contact "
+                   "transients each basis count passes on as F_d")
+
+
+def errors_split(row: Mapping[str, Any]) -> str:
+    """``"before / after"``: a row's robot errors before and after the task was done (the
+    peg inserted, the strip seated and on it), ``"-"`` for a row stored without the split."""
+    if "errors_before_task" not in row:
+        return "-"
+    return f"{row['errors_before_task']} / {row['errors_after_task']}"
 
 
 def _fig(results: Mapping[str, Any], name: str, caption: str) -> str:
@@ -597,6 +615,52 @@ def _sensitivity(results: Mapping[str, Any]) -> str:
     return "\n".join(text)
 
 
+def write_fidelity_report(results: Mapping[str, Any], out_dir: str | Path) -> Path:
+    """Write ``out_dir/report.md`` from a :func:`contact_skills.studies.task_fidelity` results
+    dictionary: Table I's fixed-stiffness rows against the paper's, each row's failures and
+    robot errors before and after the task was done, the sensitivity cells and the figures."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    view = {**results, "sac": {"evaluations": []}}
+    n, demos = results["settings"]["trials"], results["settings"]["demo_seeds"]
+    text = f"""# Task fidelity: Table I's fixed-stiffness rows and the task knobs
+
+Regenerate: `contact-skills study task-fidelity --trials {n}` (a fresh store; see the CLI's help).
+
+{n} test trials (seed {results["settings"]["seed"]}) on each of {len(demos)} demonstrations
+(teacher seeds {", ".join(map(str, demos))}) per row: success rate (successes/trials; 95 % Wilson
+interval; the spread of the per-demonstration rates). SAC is not part of this study.
+
+{_table(view)}
+
+## Failures per condition
+
+A trial that ends in a robot error fails (`error_is_failure`); the errors are split by whether
+the task was already done when the robot stopped (the peg inserted; the strip seated, on it).
+
+{_failures_table(list(results["peg"]) + list(results["strip"]))}
+
+## Sensitivity of the task knobs
+
+{_sensitivity(results)}
+
+{_fig(results, "sensitivity", "Success per knob value and method (first demonstration)")}
+
+## The demonstration's force content (paper Fig. 5)
+
+{_fig(results, "peg_forces", "Force in x and z: demonstration and DMP force references")}
+
+{_fig(results, "peg_force_spectra", SPECTRA_CAPTION)}
+
+## Wall time per stage
+
+{chr(10).join(f"- {k}: {v / 60:.1f} min" for k, v in results["timings"].items())}
+"""
+    path = out / "report.md"
+    path.write_text(text)
+    return path
+
+
 def write_report(results: Mapping[str, Any], out_dir: str | Path) -> Path:
     """Write ``out_dir/report.md`` from a :func:`~contact_skills.experiments.reproduce` results
     dictionary; figure paths in ``results["figures"]`` are relative to ``out_dir``."""
@@ -625,6 +689,8 @@ interval).
 {_fig(results, "peg_paths", "TCP paths of the raw demonstration and its DMPs")}
 
 {_fig(results, "peg_forces", "Force in x and z: demonstration and DMP force references")}
+
+{_fig(results, "peg_force_spectra", SPECTRA_CAPTION)}
 
 ### SAC on the adhesive strip (paper Figs. 6, 7)
 

@@ -1,0 +1,51 @@
+"""``contact-skills study ...``: the studies beyond ``reproduce`` (:mod:`contact_skills.studies`),
+one command each, resumable from the store like ``reproduce``. Kept apart from
+:mod:`contact_skills.cli` so that it stays small; the main app adds this one as its ``study``
+group, and the same error handling applies."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+__all__ = ["study_app"]
+
+study_app = typer.Typer(name="study", no_args_is_help=True, rich_markup_mode="markdown",
+                        help="Studies beyond reproduce, each regenerating one results document "
+                             "from the store (task-fidelity).")
+
+
+@study_app.command("task-fidelity")
+def task_fidelity(
+    trials: Annotated[int, typer.Option(
+        "--trials", min=1, help="Test trials per condition and demonstration, and per "
+        "sensitivity cell.")] = 20,
+    demos: Annotated[str, typer.Option(
+        "--demos", help="Teacher seeds of the demonstrations, e.g. '0,1,2,3,4'.")] = "0,1,2,3,4",
+    out: Annotated[Path, typer.Option("--out", help="Directory of report.md and figures.")
+                   ] = Path("study-task-fidelity"),
+    workers: Annotated[int, typer.Option("--workers", min=1, help="Worker processes.")] = 2,
+    db: Annotated[Path, typer.Option("--db", help="SQLite database file.", dir_okay=False)
+                  ] = Path("contact-skills.db"),
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")
+                       ] = False,
+) -> None:
+    """Table I's fixed-stiffness rows (peg basis counts, strip stiffnesses at 0 and 1 mm) on
+    every demonstration, with robot errors split by whether the task was done, and the
+    sensitivity cells of the task knobs (issue 25); writes OUT/report.md. An interrupted run
+    resumes from the store."""
+    from contact_skills.cli import _ctrl_c, _emit, _parse_seeds, _progress, _StageBars
+    from contact_skills.runtime.executor import make_executor
+    from contact_skills.studies import task_fidelity as run
+
+    seeds = tuple(_parse_seeds(demos, "'--demos'"))
+    t0 = time.perf_counter()
+    kept = f"every finished trial is kept in {db}; the same command resumes from them"
+    with _ctrl_c(kept), make_executor(workers) as engine, _progress(as_json) as progress:
+        report = run(db, out, trials=trials, demo_seeds=seeds, workers=workers, executor=engine,
+                     progress=_StageBars(progress, quiet=as_json))
+    _emit(as_json, {"report": str(report), "db": str(db), "seconds": time.perf_counter() - t0},
+          lambda c: c.print(f"report: {report}", markup=False, highlight=False))
