@@ -32,6 +32,7 @@ def test_demonstration_figures(tmp_path):
     _ok(plots.plot_paths_3d(raw, fits, tmp_path / "paths.png"))
     w = np.column_stack([np.sin(5 * t)] * 6)
     _ok(plots.plot_force_fits(t, w, {k: (t, w * 0.9) for k in fits}, tmp_path / "f.png"))
+    _ok(plots.plot_force_spectra(t, w, {k: (t, w * 0.9) for k in fits}, tmp_path / "s.png"))
 
 
 @pytest.mark.parametrize("episodes", [0, 1, 30])

@@ -87,6 +87,26 @@ def test_a_time_of_zero_is_the_step_and_leaves_the_other_draws_alone():
     assert not np.array_equal(step.push, ramped.push)
 
 
+def test_vibration_is_band_limited_at_its_level_and_drawn_last():
+    """The arm's and the sensor mount's vibration has the declared standard deviation, lies in
+    its band, enters the person's wrench, and leaves every earlier draw as it was."""
+    from scipy.signal import welch
+
+    loud, quiet = _plan(7, HumanArm(vibration_force=0.3)), _plan(7, HumanArm(vibration_force=0.0))
+    for name in ("positions", "velocities", "quaternions", "tremor", "push"):
+        np.testing.assert_array_equal(getattr(loud, name), getattr(quiet, name), err_msg=name)
+    assert not quiet.vibration[:, :3].any()
+    np.testing.assert_allclose(loud.vibration[:, :3].std(axis=0), 0.3, rtol=1e-9)
+    f, pxx = welch(loud.vibration[:, 0], fs=1 / DT, nperseg=500)
+    lo, hi = loud.arm.vibration_band
+    assert pxx[(f >= lo) & (f <= hi)].sum() > 0.8 * pxx.sum()
+    i = 1200
+    args = (loud.positions[i], loud.velocities[i], loud.quaternions[i],
+            loud.angular_velocities[i])
+    np.testing.assert_allclose(loud.wrench(i, *args)[:3] - quiet.wrench(i, *args)[:3],
+                               loud.vibration[i, :3], atol=1e-12)
+
+
 class _StepPeg(P.PegInHole):
     """Peg-in-hole demonstrated by a person whose pushes are steps (the teacher before the force
     timing)."""

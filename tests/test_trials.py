@@ -270,3 +270,50 @@ def test_ctrl_c_interrupts_a_worker_s_job_but_not_an_idle_worker():
     finally:
         stop.set()
         ex.close()
+
+
+class _DoneTask:
+    """A task whose own criterion is always met (a peg that is in, whatever happened)."""
+
+    def judge(self, record, scene, sample):
+        from contact_skills.runtime import Judgement
+
+        return Judgement(success=True, measurements={"depth": 0.007})
+
+
+class _Ended:
+    """An execution that ended as ``outcome``."""
+
+    def __init__(self, outcome, reason=None) -> None:
+        self.outcome, self.reason = outcome, reason
+
+    def record(self):
+        from contact_skills.runtime import EpisodeRecord
+
+        z = np.zeros((2, 3))
+        q = np.tile([1.0, 0, 0, 0], (2, 1))
+        return EpisodeRecord(t=np.arange(2) * 1e-3, p=z, q=q, wrench=np.zeros((2, 6)),
+                             K=np.zeros((2, 6)), p_c=z, q_c=q, outcome=self.outcome,
+                             reason=self.reason)
+
+
+@pytest.mark.parametrize("error_is_failure", [True, False])
+def test_a_robot_error_fails_a_done_task_unless_told_otherwise(error_is_failure):
+    """The paper's labels: an episode that ended in a robot error is an error, not a success,
+    even after the task was done (``ERROR_IS_FAILURE``); the depth-only reading is the knob's
+    other value. Termination is the task's own business (the peg's depth rule ignores it)."""
+    from contact_skills.runtime import Outcome
+    from contact_skills.runtime.trials import ERROR_IS_FAILURE, Trial
+
+    assert ERROR_IS_FAILURE is True
+    ends = {"finished": _Ended(Outcome.FINISHED),
+            "error": _Ended(Outcome.ERROR, "joint_acceleration_discontinuity"),
+            "terminated": _Ended(Outcome.TERMINATED, "Fz")}
+    got = {name: Trial(task=_DoneTask(), sample=None, seed=0, trial=3, robot=None, execution=ex,
+                       error_is_failure=error_is_failure).result() for name, ex in ends.items()}
+    assert got["finished"].success and got["terminated"].success
+    assert got["error"].success is not error_is_failure
+    assert all(r.info == {"task_done": True, "depth": 0.007} for r in got.values())
+    if error_is_failure:
+        assert got["error"].failure == "error: joint_acceleration_discontinuity"
+        assert got["error"].verdict is None  # the task itself was done

@@ -45,10 +45,12 @@ demonstration's force content and the DMP's phase end."""
 
 def task_fidelity(db: str | Path, out_dir: str | Path, *, trials: int = 20,
                   demo_seeds: tuple[int, ...] = (0, 1, 2, 3, 4), workers: int = 1,
-                  executor: Executor | None = None, progress: Progress | None = None) -> Path:
+                  executor: Executor | None = None, progress: Progress | None = None,
+                  knobs: tuple[str, ...] = FIDELITY_KNOBS) -> Path:
     """Run the task-fidelity study (module docstring) and write ``out_dir/report.md`` with
     ``results.json`` and ``figures/``; ``trials`` per condition and demonstration, and per
-    sensitivity cell. Reuses whatever the store already holds (an interrupted run resumes)."""
+    sensitivity cell of ``knobs``. Reuses whatever the store already holds (an interrupted run
+    resumes)."""
     from contact_skills import report
     from contact_skills.runtime import get_task
     from contact_skills.runtime.trials import compile_kernels
@@ -57,7 +59,7 @@ def task_fidelity(db: str | Path, out_dir: str | Path, *, trials: int = 20,
         raise ValueError("the study needs at least one trial and one demonstration seed")
     settings = Settings(trials=trials, demo_seeds=tuple(demo_seeds), sac_variants=(),
                         sac_peg=False, sensitivity_trials=trials,
-                        sensitivity_knobs=FIDELITY_KNOBS)
+                        sensitivity_knobs=tuple(knobs))
     progress = progress or _quiet
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -83,7 +85,7 @@ def task_fidelity(db: str | Path, out_dir: str | Path, *, trials: int = 20,
         sensitivity = timed("sensitivity", lambda: stage_sensitivity(store, dmps, settings, **kw))
         results = {"study": "task-fidelity", "settings": asdict(settings), "workers": workers,
                    "dmps": dmps, "peg": peg, "strip": strip, "sensitivity": sensitivity,
-                   "knobs": [asdict(k) for k in KNOBS if k.key in FIDELITY_KNOBS],
+                   "knobs": [asdict(k) for k in KNOBS if k.key in knobs],
                    "timings": timings}
         results["figures"] = timed("figures", lambda: _figures(store, results, out))
     timings["total"] = time.perf_counter() - t_all
