@@ -77,12 +77,12 @@ CONSTANT_GRIDS: dict[str, ConstantGrid] = {
 }
 """Default constant grids per task, roughly doubling steps up to the top of the gain range.
 
-- Strip: ``K^p`` from below the crown's negative lateral stiffness (the ball must be held on the
-  crown sideways, :mod:`contact_skills.tasks.adhesive_strip`) to the range's top; ``K^o`` through
-  the paper's middle setting to its high one.
+- Strip: ``K^p`` from compliant (a ball that lags the reference along the curve and leans on
+  the channel's edges, :mod:`contact_skills.tasks.adhesive_strip`) to the range's top; ``K^o``
+  through the paper's middle setting to its high one.
 - Peg: wider and softer, through the paper's ``(600, 13)``: the chamfer guides the peg into the
-  hole and a compliant hold lets it follow, while nothing pushes it off sideways as the crown
-  does the ball; the stiff end is where the FCI's force reflex may trip on jamming.
+  hole and a compliant hold lets it follow; the stiff end is where the FCI's force reflex may
+  trip on jamming.
 
 The paper's low strip setting (``K^o = 0.5``, below the RL action range) is not in the grid: it
 is in the table already, and the grid stays in the range SAC acts in.
