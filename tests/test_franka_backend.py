@@ -117,15 +117,16 @@ def test_a_smooth_2cm_motion_arrives_and_is_logged(franka_sim):
 
 
 def test_the_readmes_first_motion_runs_as_written(franka_sim, capsys):
-    """The README's first 2 cm motion, its address swapped for franka-sim's, from franka-sim's
-    own start posture (issue 28: it raised RealtimeException as written): no error, 2 cm along
-    x, inside its box."""
+    """The README's first 2 cm motion, its address swapped for franka-sim's, from Franka's
+    ready posture (issue 28: it raised RealtimeException as written): no error, 2 cm along x,
+    inside its box. (From franka-sim's own start, where joints 1 and 3 are coaxial, the arm
+    drifted 3.5 mm sideways on the way.)"""
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     section = readme[readme.index("**A first 2 cm motion**"):]
     code = section[section.index("```python\n") + 10:section.index("\n```\n")]
     assert "realtime=False" in code and "172.16.0.2" in code
-    with FR3Robot(FrankaConfig("127.0.0.1", realtime=False)) as robot:  # franka-sim's start
-        robot.move_to_joint_positions([0.0, 0.0, 0.0, -1.57, 0.0, 1.57, 0.785])
+    with connect() as robot:
+        robot.reset(PANDA_Q_REST)
     namespace: dict = {}
     exec(compile(code.replace("172.16.0.2", "127.0.0.1"), "README.md", "exec"),  # noqa: S102
          namespace)  # the README's own code, run as a reader would
@@ -133,8 +134,6 @@ def test_the_readmes_first_motion_runs_as_written(franka_sim, capsys):
     assert robot.error is None, robot.error_message
     np.testing.assert_allclose(robot.read_state().p - p0, [0.02, 0.0, 0.0], atol=1.5e-3)
     assert "lost_cycles" in capsys.readouterr().out  # its timing printed
-    with connect() as robot:
-        robot.reset(PANDA_Q_REST)  # back where the other tests start
 
 
 def test_a_5mm_jump_without_the_command_path_stops_with_the_mapped_error_then_recovers(franka_sim):

@@ -44,6 +44,10 @@ def doctor(
         "--seconds", min=0.1, help="How long to hold the arm in the loop.")] = 10.0,
     tcp: Tcp = "0,0,0",
     realtime: Realtime = True,
+    harden: Annotated[bool, typer.Option(
+        "--harden/--no-harden", help="Run the loop as a skill does: Python's collector frozen "
+        "and off, real-time priority and one CPU where the system allows (default); "
+        "--no-harden leaves the host as it is, to compare.")] = True,
     as_json: Json = False,
 ) -> int:
     """Is this machine fit for 1 kHz control under its present load?
@@ -66,7 +70,7 @@ def doctor(
         typer.echo(f"doctor: {held:.1f} of {seconds:g} s held ({host:.1f} s of host time)",
                    err=True)
 
-    with hw.connect(target, sensor, tcp=tcp_xyz, realtime=realtime) as arm:
+    with hw.connect(target, sensor, tcp=tcp_xyz, realtime=realtime, harden_loop=harden) as arm:
         report = diagnose(arm, seconds, require_realtime=realtime, progress=progress)
     out = {"robot": robot, "ft": ft, **report.to_dict()}
     _emit(as_json, out, lambda c: _render_doctor(c, out))
@@ -110,6 +114,9 @@ def _render_doctor(c, out: dict) -> None:
     rt = out["realtime"]
     c.print(f"kernel {rt['kernel']}; load average {out['load_average'][0]:.2f}", markup=False,
             highlight=False)
+    h = out["host"]
+    c.print(f"the loop's host: collector {h['collector']}; {h['scheduler']}; {h['cpu']}",
+            markup=False, highlight=False)
     if out["error"]:
         c.print(f"the robot stopped: {out['error_message']}", markup=False, highlight=False)
     c.print(out["verdict"], markup=False, highlight=False)

@@ -40,6 +40,7 @@ from typing import Any
 
 import numpy as np
 
+from contact_skills.robot.franka_host import request_fifo
 from contact_skills.robot.loop_timing import Check, timing_checks
 from contact_skills.robot.wrench_source import RDTWrench
 
@@ -77,18 +78,11 @@ class Realtime:
 def _try_fifo() -> tuple[bool, str]:
     """Ask for libfranka's scheduling in a throwaway thread (the policy of a Linux thread is its
     own, so the caller's is untouched)."""
-    if not hasattr(os, "SCHED_FIFO"):
-        return False, "no SCHED_FIFO on this platform"
     result: list[tuple[bool, str]] = []
 
     def attempt() -> None:
-        prio = os.sched_get_priority_max(os.SCHED_FIFO)
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
-            result.append((True, f"SCHED_FIFO priority {prio} granted"))
-        except OSError as e:
-            result.append((False, f"SCHED_FIFO priority {prio} refused ({e.strerror}): allow it "
-                                  "with 'rtprio 99' for your group in /etc/security/limits.conf"))
+        previous, words = request_fifo()
+        result.append((previous is not None, words))
 
     t = threading.Thread(target=attempt, name="rt-priority-probe")
     t.start()
@@ -160,6 +154,9 @@ class DoctorReport:
     time."""
     error: str | None
     error_message: str | None
+    host: dict[str, str]
+    """What the hold's motion took from the host (collector, scheduler, CPU;
+    :class:`~contact_skills.robot.franka_host.HostSetup`)."""
 
     def to_dict(self) -> dict[str, Any]:
         checks = [{**asdict(c), "required": r} for c, r in zip(self.checks, self.required)]
@@ -167,7 +164,7 @@ class DoctorReport:
                 "timing": self.timing, "ft_stream": self.ft_stream,
                 "realtime": asdict(self.realtime), "load_average": list(self.load_average),
                 "seconds": self.seconds, "host_seconds": self.host_seconds, "error": self.error,
-                "error_message": self.error_message}
+                "error_message": self.error_message, "host": self.host}
 
 
 def _ft_stream(source: Any, seconds: float) -> tuple[dict[str, float] | None, list[Check]]:
@@ -236,4 +233,5 @@ def diagnose(robot: Any, seconds: float = 10.0, *, require_realtime: bool = True
     if error is None and not ex.done:
         verdict += f"; the hold stopped at its host-time limit, after {host:.1f} s"
     return DoctorReport(not failed, verdict, tuple(checks), tuple(required), timing, ft, rt,
-                        os.getloadavg(), ran, host, error, robot.error_message)
+                        os.getloadavg(), ran, host, error, robot.error_message,
+                        robot.host_setup.to_dict())

@@ -236,6 +236,10 @@ class FrankaConfig:
     and made again from where the arm stopped. A positioning move is free-space motion to a
     fixed goal, so making it again is what the operator would do; 0 reports the first stop."""
     guard: Guard = Guard()
+    harden_loop: bool = True
+    """During a motion: Python's collector frozen and off, the loop's thread at ``SCHED_FIFO``
+    and on one CPU, where the system allows (:mod:`~contact_skills.robot.franka_host`); False
+    leaves the host as it is (``robot doctor --no-harden``, to compare)."""
 
     def __post_init__(self) -> None:
         if not self.host:

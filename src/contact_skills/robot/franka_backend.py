@@ -27,7 +27,6 @@ a context manager) when the loop is done, including after Ctrl-C.
 from __future__ import annotations
 
 import abc
-import gc
 import time
 from collections.abc import Callable, Iterator
 from types import ModuleType, TracebackType
@@ -55,6 +54,7 @@ from contact_skills.robot.franka import (
     joint_move_duration,
     pose_of,
 )
+from contact_skills.robot.franka_host import HostSetup, MotionSection
 from contact_skills.robot.guiding import MAX_BRAKE_CYCLES, GuidingLaw
 from contact_skills.robot.interface import DT, Robot, RobotState
 from contact_skills.robot.limits import CARTESIAN_INVALID_FRAME
@@ -83,43 +83,6 @@ _BRAKE = 0.97
 that stopping from 0.1 m/s asks 3 m/s^2 and travels 3.3 mm."""
 """Most cycles :meth:`FR3Robot.finish` holds the last target for the rate limiter to bring the
 arm to rest (2 s; the limiter stops from full speed in far less)."""
-
-
-class _MotionSection:
-    """Marks a motion running (:attr:`active`), with Python's cyclic garbage collector frozen
-    and off while it runs, back on at its end.
-
-    A full collection walks every tracked object: 126 ms here in a process holding SB3's SAC
-    (296,000 objects), over 20 cycles of 1 kHz, which the robot stops as lost commands
-    (``communication_constraints_violation``, seen in robot training). A motion's garbage
-    waits for the arm to rest; reference counting still frees everything acyclic at once.
-    Freezing (``gc.freeze``) moves what exists to the permanent generation, so that even a
-    collection someone forces during the motion does not walk it."""
-
-    def __init__(self) -> None:
-        self.active = False
-        self._paused = False
-
-    def enter(self) -> None:
-        self.active = True
-        if not self._paused and gc.isenabled():
-            gc.freeze()
-            gc.disable()
-            self._paused = True
-
-    def leave(self) -> None:
-        self.active = False
-        if self._paused:
-            gc.unfreeze()
-            gc.enable()
-            self._paused = False
-
-    def __enter__(self) -> Self:
-        self.enter()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.leave()
 
 
 class FrankaRobot(Robot):
@@ -169,7 +132,7 @@ class FrankaRobot(Robot):
                                  p_c=self._state.p_c, q_c=self._state.q_c,
                                  robot=self.robot_name)
         self._moving = False
-        self._section = _MotionSection()
+        self._section = MotionSection(config.harden_loop)
         self.joint_move_stops: list[str] = []
         """The stream errors joint moves rode out (:meth:`move_to_joint_positions`), oldest
         first: a host that keeps losing cycles shows here before it fails a move."""
@@ -342,6 +305,12 @@ class FrankaRobot(Robot):
             if settled and np.linalg.norm(v) < 1e-6 and np.linalg.norm(w) < 1e-5:
                 break
         self._write_read(True, sense=False)
+
+    @property
+    def host_setup(self) -> HostSetup:
+        """What the last motion took from the host: the collector, real-time priority, a CPU
+        (:mod:`~contact_skills.robot.franka_host`; ``FrankaConfig.harden_loop``)."""
+        return self._section.setup
 
     def interrupt(self) -> None:
         """Stop the running (or the next) Cartesian motion at its next cycle, braked to rest as
