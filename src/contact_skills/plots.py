@@ -131,9 +131,11 @@ def plot_force_spectra(t_raw: ArrayLike, raw_wrench: ArrayLike,
     fig, axs = plt.subplots(len(axes), 1, figsize=(9.0, 2.8 * len(axes)), sharex=True,
                             squeeze=False)
     for ax, i in zip(axs[:, 0], axes):
-        ax.loglog(*spectrum(t_raw, raw_wrench, i), **RAW)
+        f, raw = spectrum(t_raw, raw_wrench, i)
+        ax.loglog(f, raw, **RAW)
         for (label, (t, w)), c in zip(fits.items(), _FIT_COLORS):
             ax.loglog(*spectrum(t, w, i), color=c, lw=0.9, label=label)
+        ax.set_ylim(bottom=float(raw.min()) / 100)  # two decades below the sensor's noise floor
         ax.set_ylabel(f"{_WRENCH_NAMES[i]} [{'N' if i < 3 else 'Nm'}/$\\sqrt{{Hz}}$]")
         ax.grid(alpha=0.3, which="both")
     axs[0, 0].set_title("Force spectra: demonstration at the sensor and DMP force references")
