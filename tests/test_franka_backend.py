@@ -160,11 +160,14 @@ def test_a_5mm_jump_without_the_command_path_stops_with_the_mapped_error_then_re
         np.testing.assert_allclose(robot.read_state().p - p1, [0.0, 0.01, 0.0], atol=3e-3)
 
 
-def _demonstration(p0, q0, delta, duration=0.8) -> Demonstration:
+def _demonstration(p0, q0, delta, duration=0.8, wrench=(0.0,) * 6) -> Demonstration:
+    """A rest-to-rest move by ``delta``, its wrench rising to ``wrench`` along the same
+    profile."""
     t = np.arange(int(duration * 1000) + 1) * 1e-3
     s = minimum_jerk(t / duration)
     return Demonstration(t=t, positions=p0 + s[:, None] * np.asarray(delta),
-                         quaternions=np.tile(q0, (len(t), 1)), wrenches=np.zeros((len(t), 6)),
+                         quaternions=np.tile(q0, (len(t), 1)),
+                         wrenches=s[:, None] * np.asarray(wrench, dtype=float),
                          task="test", source="synthetic")
 
 
@@ -314,9 +317,10 @@ def test_a_joint_move_a_host_stall_stopped_is_made_again_from_where_the_arm_stop
     pytest.skip("an 18 ms host stall never stopped a joint move on this machine")
 
 
-def _store_dmp(tmp_path, p0, q0, delta, duration=0.8, basis=30) -> tuple[str, str]:
+def _store_dmp(tmp_path, p0, q0, delta, duration=0.8, basis=30,
+               wrench=(0.0,) * 6) -> tuple[str, str]:
     """A peg-in-hole DMP in a fresh store, fitted to a synthetic demonstration from ``p0``."""
-    demo = _demonstration(p0, q0, delta, duration)
+    demo = _demonstration(p0, q0, delta, duration, wrench)
     rows = np.hstack([demo.t[:, None], demo.positions, demo.quaternions, demo.wrenches])
     csv = tmp_path / "demo.csv"
     np.savetxt(csv, rows, delimiter=",", comments="",

@@ -315,26 +315,13 @@ def test_a_policys_pre_flight_check_covers_every_stiffness_it_could_reach(tmp_pa
     from contact_skills import hardware as hw
     from contact_skills.check import check_dmp, check_stiffness_range
     from contact_skills.cli import app
-    from contact_skills.profiles import minimum_jerk
 
-    t = np.arange(1001) * 1e-3
-    s = minimum_jerk(t)
     p0, q0 = np.array([0.307, 0.0, 0.49]), np.array([0.0, 1.0, 0.0, 0.0])
-    rows = np.zeros((len(t), 14))
-    rows[:, 0], rows[:, 1:4], rows[:, 4:8] = t, p0 + s[:, None] * [0.02, 0.0, 0.0], q0
-    rows[:, 13] = 2.0 * s  # m_z
-    csv = tmp_path / "demo.csv"
-    np.savetxt(csv, rows, delimiter=",", comments="",
-               header="t,x,y,z,qw,qx,qy,qz,fx,fy,fz,mx,my,mz")
-    db = str(tmp_path / "store.db")
-    runner = CliRunner()
-    out = runner.invoke(app, ["import", str(csv), "--task", "peg-in-hole", "--db", db, "--json"])
-    out = runner.invoke(app, ["fit", "--demo", str(json.loads(out.stdout)["id"]), "--db", db,
-                              "--basis", "30", "--json"])
-    dmp_id = json.loads(out.stdout)["id"]
+    dmp_id, db = _store_dmp(tmp_path, p0, q0, [0.02, 0.0, 0.0], duration=1.0,
+                            wrench=(0.0, 0.0, 0.0, 0.0, 0.0, 2.0))  # m_z
     task = get_task("peg-in-hole")
     with Store(db) as store:
-        dmp = store.get_dmp(dmp_id)
+        dmp = store.get_dmp(int(dmp_id))
     assert check_dmp(dmp, task, task.stiffness, robot="fr3").ok
     results = check_stiffness_range(dmp, task, task.stiffness, robot="fr3")
     assert len(results) == 5 and results[0].ok
@@ -342,8 +329,8 @@ def test_a_policys_pre_flight_check_covers_every_stiffness_it_could_reach(tmp_pa
     assert failed and all("toward (20 N/m, 1 Nm/rad)" in r.verdict
                           or "toward (2000 N/m, 1 Nm/rad)" in r.verdict for r in failed)
     assert not hw.preflight(dmp, task, task.stiffness, "fr3", force=True, policy=True).ok
-    result = runner.invoke(app, ["train", "--dmp", str(dmp_id), "--robot", "fr3:127.0.0.254",
-                                 "--db", db, "--run-dir", str(tmp_path / "run")])
+    result = CliRunner().invoke(app, ["train", "--dmp", dmp_id, "--robot", "fr3:127.0.0.254",
+                                      "--db", db, "--run-dir", str(tmp_path / "run")])
     assert result.exit_code == 1, result.output
     assert "pre-flight check: FAIL" in result.output and "moving toward" in result.output
     assert not (tmp_path / "run").exists()

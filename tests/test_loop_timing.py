@@ -54,14 +54,20 @@ def test_slow_replies_and_lost_runs_make_the_loop_unfit():
     assert failed == {"response_over_budget_fraction", "longest_lost_run", "min_success_rate"}
 
 
-def test_the_cycle_log_keeps_the_send_times_and_summarises_with_the_same_function():
-    log = CycleLog(capacity=4)
-    wall, sent, period, rate = cycles(50)
-    for k in range(50):
+def logged(wall, sent, period, rate, capacity=16) -> CycleLog:
+    """A cycle log of states that arrived with these columns."""
+    log = CycleLog(capacity=capacity)
+    for k in range(len(wall)):
         fs = SimpleNamespace(time=k * 1e-3, q=[0] * 7, dq=[0] * 7, q_d=[0] * 7,
                              O_T_EE_c=list(np.eye(4).ravel()), O_F_ext_hat_K=[0] * 6,
                              control_command_success_rate=rate[k])
         log.append(fs, wall[k], period[k], sent[k])
+    return log
+
+
+def test_the_cycle_log_keeps_the_send_times_and_summarises_with_the_same_function():
+    wall, sent, period, rate = cycles(50)
+    log = logged(wall, sent, period, rate, capacity=4)
     assert log.timing() == loop_timing(wall, sent, period, rate)
     with pytest.raises(ValueError, match="too few"):
         timing_checks(CycleLog().timing())
@@ -81,13 +87,7 @@ def test_the_robots_zero_rate_before_its_loop_runs_is_no_measurement():
 def test_a_stop_for_lost_commands_counts_the_run_no_state_reported():
     """A motion the robot stopped with communication_constraints_violation ended in 20 lost
     commands that the log never saw (issue 28: such an episode stored 0 lost cycles)."""
-    log = CycleLog()
-    wall, sent, period, rate = cycles(50)
-    for k in range(50):
-        fs = SimpleNamespace(time=k * 1e-3, q=[0] * 7, dq=[0] * 7, q_d=[0] * 7,
-                             O_T_EE_c=list(np.eye(4).ravel()), O_F_ext_hat_K=[0] * 6,
-                             control_command_success_rate=rate[k])
-        log.append(fs, wall[k], period[k], sent[k])
+    log = logged(*cycles(50))
     log.stopped("cartesian_motion_generator_velocity_discontinuity")  # no cycles lost by it
     assert log.timing()["lost_cycles"] == 0
     log.stopped("communication_constraints_violation")
