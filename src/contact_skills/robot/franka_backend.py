@@ -381,6 +381,11 @@ class FrankaRobot(Robot):
                 break
             except self._control_errors as e:
                 self._fail(str(e))
+                # a joint move's stop can list a Cartesian generator's flag of the motion before
+                # it (after a reflex franka-sim listed both): its own is the joint one
+                named = sorted(n for n in STREAM_ERRORS if f'"{n}"' in str(e))
+                if named and self._state.error.startswith("cartesian_motion_generator"):
+                    self._state.error = named[0]
                 if (self._state.error not in STREAM_ERRORS
                         or attempt == self.config.joint_move_retries):
                     raise RuntimeError(
