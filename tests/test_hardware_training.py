@@ -104,7 +104,7 @@ def test_sac_trains_on_the_robot_through_a_reflex(franka_sim, tmp_path):
 
 
 _SIGINT_AT = """
-import os, signal
+import os, signal, sys
 from contact_skills.robot.franka_backend import FrankaRobot
 begin, command, write_read = FrankaRobot._begin_motion, FrankaRobot.command, FrankaRobot._write_read
 seen = {"motions": 0, "cycles": 0, "after": None}
@@ -121,6 +121,7 @@ def counted_write_read(self, *args, **kwargs):
     if seen["after"] is not None:
         seen["after"] += 1
         if seen["after"] == AGAIN:
+            print("second Ctrl-C while moving:", self._moving, file=sys.stderr)
             os.kill(os.getpid(), signal.SIGINT)
     return write_read(self, *args, **kwargs)
 FrankaRobot._begin_motion, FrankaRobot.command = counted_begin, counted_command
@@ -213,6 +214,7 @@ def test_a_second_ctrl_c_while_the_arm_brakes_ends_at_rest_without_a_reflex(fran
             "--db", db, "--condition", "twice"]
     result = _sigint_mid_motion(args, again=100)
     assert result.returncode == 130, result.stderr
+    assert "second Ctrl-C while moving: True" in result.stderr  # in the brake, as meant
     errors = [line for line in result.stderr.splitlines() if line.startswith("error:")]
     assert len(errors) == 1 and "Traceback" not in result.stderr, result.stderr
     assert errors[0].startswith("error: interrupted twice (Ctrl-C): the arm is at rest; "
