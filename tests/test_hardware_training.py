@@ -174,6 +174,7 @@ def _assert_stopped_smoothly(db: str, condition: str) -> list:
     assert last.metadata["info"]["interrupted"] is True
     for e in episodes:
         assert e.full_rate and len(e.arrays["t"]) == e.n_cycles > 0
+        assert e.metadata["info"]["host"]["collector"] == "frozen and off"  # what it ran with
         assert all(len(a) == e.n_cycles for a in e.arrays.values())
     return episodes
 

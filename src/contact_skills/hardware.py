@@ -40,7 +40,7 @@ import re
 import urllib.request
 import xml.etree.ElementTree as ET
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -176,12 +176,14 @@ def connect(robot: RobotTarget, ft: SensorTarget, *, tcp: tuple[float, float, fl
 
 @dataclass
 class Episode:
-    """One episode on the robot: its index, the execution's record and the loop's timing."""
+    """One episode on the robot: its index, the execution's record, the loop's timing and what
+    its motion took from the host (:class:`~contact_skills.robot.franka_host.HostSetup`)."""
 
     index: int
     record: Any
     timing: dict[str, object]
     error_message: str | None
+    host: dict[str, str] = field(default_factory=dict)
 
     @property
     def interrupted(self) -> bool:
@@ -205,10 +207,11 @@ def start_episode(robot, dmp, task, K0, start_joints, *,
 
 def end_episode(robot, execution, index: int) -> Episode:
     """Bring the arm to rest (a no-op after an error, which ended the motion) and collect the
-    episode: its record, the loop's timing and the robot's error message."""
+    episode: its record, the loop's timing, the robot's error message and what the motion took
+    from the host."""
     robot.finish()
     return Episode(index, execution.record(episode=index), robot.log.timing(),
-                   robot.error_message)
+                   robot.error_message, robot.host_setup.to_dict())
 
 
 def run_episodes(robot, dmp, task, source, n: int, *,
@@ -249,7 +252,7 @@ def as_trial_result(ep: Episode, **extra: Any):
     if rec.outcome is None:
         raise ValueError(f"episode {ep.index} has not ended: only ended episodes are stored")
     info = {"timing": ep.timing, "error_message": ep.error_message,
-            "interrupted": ep.interrupted, **extra}
+            "interrupted": ep.interrupted, "host": ep.host, **extra}
     verdict = "judged by completion only: a real episode has no scene to measure"
     return TrialResult(trial=ep.index, seed=0, outcome=rec.outcome.value, reason=rec.reason,
                        success=rec.outcome.value == "finished", info=info, verdict=verdict,
