@@ -896,7 +896,7 @@ def train(
                                      param_hint=f"'--{name.replace('_', '-')}'")
         if value != "paper":
             env_kwargs[name] = value
-    if robot is None and resume is not None and _robot_settings_of(db, resume):
+    if robot is None and resume is not None and seeds is None and _robot_settings_of(db, resume):
         robot = ""  # trained on a robot: resumed there, with the run's settings
     if robot is not None:
         if seeds is not None or envs != 1 or offset_range is not None or executor != "processes":
