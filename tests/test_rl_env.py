@@ -220,7 +220,7 @@ def test_reward_scale_follows_the_task_s_termination_rule(peg_dmp):
         assert env.reward_params == scaled_to_termination(rule)
         assert ContactSkillEnv(name, peg_dmp).reward_params == PAPER_REWARD
     assert ContactSkillEnv("adhesive-strip", peg_dmp, reward_scale="termination"
-                           ).reward_params.e_F == 12.0
+                           ).reward_params.e_F == get_task("adhesive-strip").termination.force
 
 
 def test_bad_options_rejected(peg_dmp):

@@ -855,7 +855,7 @@ def train(
         "a draw from LO..HI mm (default: the paper's unshifted training).")] = None,
     reward_scale: Annotated[str, typer.Option(
         "--reward-scale", help="'paper': the reward's e_term as the paper gives them; "
-        "'termination': each set to the task's own termination threshold (the strip's 12 N).")
+        "'termination': each set to the task's own termination threshold (the strip's 10 N).")
     ] = "paper",
     completion: Annotated[str, typer.Option(
         "--completion", help="'paper': the reward's completion term pays every episode that "
