@@ -300,3 +300,20 @@ def test_nominal_trial_at_high_stiffness_succeeds(dmp):
     record, v = _execute(dmp, A.HIGH)
     assert record.outcome is Outcome.FINISHED, record.reason
     assert v.success and v.reason is None and v.measurements["seated_fraction"] == 1.0
+
+
+@pytest.mark.slow
+def test_termination_force_is_its_rule_on_teachers_0_to_4():
+    """:data:`~contact_skills.tasks.adhesive_strip.TERMINATION`'s force is the largest deviation
+    of teachers 0-4's delivered wrench from their own 500-basis DMPs' F_d, rounded up to the next
+    newton (about 40 s)."""
+    import math
+
+    from contact_skills.demos import make_demonstration
+
+    worst = 0.0
+    for seed in range(5):
+        demo = make_demonstration(TASK, seed)
+        worst = max(worst, float(A.demonstration_force_deviation(demo,
+                                                                  ContactDMP.fit(demo, 500)).max()))
+    assert math.ceil(worst) == A.TERMINATION.force

@@ -26,7 +26,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from numpy.typing import ArrayLike
 
-from contact_skills.report import wilson
+from contact_skills.report import knob_value, wilson
 
 __all__ = [
     "DPI",
@@ -317,14 +317,14 @@ def plot_sensitivity(rows: Sequence[Mapping[str, Any]], path: str | Path) -> Pat
                                "tab:red", "tab:green")))
     for ax, knob in zip(axes.flat, knobs):
         mine = [r for r in rows if r["knob"] == knob]
-        values = list(dict.fromkeys("off" if r["value"] is None else str(r["value"])
+        values = list(dict.fromkeys(knob_value(r["value"])
                                     for r in mine))
         for i, v in enumerate(values):
-            if any(r["chosen"] and ("off" if r["value"] is None else str(r["value"])) == v
+            if any(r["chosen"] and knob_value(r["value"]) == v
                    for r in mine):
                 ax.axvspan(i - 0.4, i + 0.4, color="0.9", zorder=0)
         for j, label in enumerate(labels):
-            pts = [(values.index("off" if r["value"] is None else str(r["value"])),
+            pts = [(values.index(knob_value(r["value"])),
                     100 * r["successes"] / max(r["n"], 1)) for r in mine if r["label"] == label]
             if pts:
                 x, y = zip(*pts)

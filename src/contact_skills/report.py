@@ -15,8 +15,8 @@ from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
-__all__ = ["PAPER_PEG", "PAPER_STRIP", "errors_split", "summary_paragraph", "table_rows", "wilson",
-           "write_fidelity_report", "write_report"]
+__all__ = ["PAPER_PEG", "PAPER_STRIP", "errors_split", "knob_value", "summary_paragraph",
+           "table_rows", "wilson", "write_fidelity_report", "write_report"]
 
 PAPER_PEG = {100: 0.92, 1_000: 0.79, 10_000: 0.50}
 """Table I, peg-in-hole: success by basis count (100 trials each)."""
@@ -548,7 +548,8 @@ def _masses(results: Mapping[str, Any]) -> str:
             "momentum along each axis; joint elasticity is not modelled.\n\n" + "\n".join(lines))
 
 
-def _value(v: Any) -> str:
+def knob_value(v: Any) -> str:
+    """A knob's value as the tables and figures print it: ``off`` for ``None``, floats short."""
     if v is None:
         return "off"
     return f"{v:g}" if isinstance(v, float) else str(v)
@@ -565,7 +566,7 @@ def _claims(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[Any, bool]]:
     by: dict[tuple[str, Any], dict[str, float]] = {}
     order: dict[tuple[str, Any], None] = {}
     for r in rows:
-        key = (r["knob"], _value(r["value"]))
+        key = (r["knob"], knob_value(r["value"]))
         order[key] = None
         by.setdefault(key, {})[r["label"]] = r["success_rate"]
     for key in order:
@@ -587,10 +588,10 @@ def _sensitivity(results: Mapping[str, Any]) -> str:
     labels = list(dict.fromkeys(r["label"] for r in rows))
     lines = ["| knob | value | " + " | ".join(labels) + " |",
              "|---|---|" + "---:|" * len(labels)]
-    cells = {(r["knob"], _value(r["value"]), r["label"]): r for r in rows}
+    cells = {(r["knob"], knob_value(r["value"]), r["label"]): r for r in rows}
     for key in dict.fromkeys(r["knob"] for r in rows):
-        for v in dict.fromkeys(_value(r["value"]) for r in rows if r["knob"] == key):
-            chosen = v == _value(knobs.get(key, {}).get("chosen"))
+        for v in dict.fromkeys(knob_value(r["value"]) for r in rows if r["knob"] == key):
+            chosen = v == knob_value(knobs.get(key, {}).get("chosen"))
             vals = [_pct(cells[(key, v, m)]["success_rate"]) if (key, v, m) in cells else "-"
                     for m in labels]
             lines.append(f"| {key} | {v}{' (chosen)' if chosen else ''} | " + " | ".join(vals)
@@ -611,8 +612,54 @@ def _sensitivity(results: Mapping[str, Any]) -> str:
     text.append("- SAC is the most robust to the 1 mm offset (Table I, right): not swept here "
                 "(a policy is trained for one setting); see the table and the offset sweep.")
     for key, k in knobs.items():
-        text.append(f"- `{key}`: {k['label']}; chosen {_value(k['chosen'])} ({k['source']}).")
+        text.append(f"- `{key}`: {k['label']}; chosen {knob_value(k['chosen'])} ({k['source']}).")
     return "\n".join(text)
+
+
+def _cell_failures(rows: Sequence[Mapping[str, Any]]) -> str:
+    """The sensitivity cells that lost a trial: knob and value, method, rate, failures and the
+    robot errors before / after the task was done."""
+    header = ("| knob | value | method | trials | success | failures | robot errors before / "
+              "after the task was done |")
+    lines = [header, "|---|---|---|---:|---:|---|---:|"]
+    for r in rows:
+        if r["successes"] < r["n"]:
+            fails = "; ".join(f"{k}: {v}" for k, v in r["failures"].items())
+            lines.append(f"| {r['knob']} | {knob_value(r['value'])} | {r['label']} | {r['n']} | "
+                         f"{_pct(r['success_rate'])} | {fails} | {errors_split(r)} |")
+    return "\n".join(lines) if len(lines) > 2 else "*None.*"
+
+
+def _difference(a: Mapping[str, Any], b: Mapping[str, Any]) -> str:
+    """``a``'s rate minus ``b``'s in points, with Newcombe's 95 % interval and a verdict that
+    names a difference only when the interval excludes zero."""
+    lo, hi = difference_interval(a["successes"], a["n"], b["successes"], b["n"])
+    d = a["success_rate"] - b["success_rate"]
+    verdict = "higher" if lo > 0 else "lower" if hi < 0 else "level (the interval holds zero)"
+    return f"{100 * d:+.0f} pts ({100 * lo:+.0f} to {100 * hi:+.0f}): {verdict}"
+
+
+def _fidelity_claims(results: Mapping[str, Any]) -> str:
+    """The paper's claims that fixed-stiffness rows can test, each as a difference of rates."""
+    strip = {(r["method"], r["offset_y"]): r for r in results["strip"]}
+    peg = {r["n_basis"]: r for r in results["peg"]}
+    lines = []
+    if peg:
+        few, many = peg[min(peg)], peg[max(peg)]
+        lines.append(f"- More basis functions, more errors: {max(peg):,} basis functions against "
+                     f"{min(peg):,}: {_difference(many, few)}.")
+    for off in (0.0, 0.001):
+        for a, b in (("middle", "low"), ("high", "middle")):
+            if (a, off) in strip and (b, off) in strip:
+                lines.append(f"- Success rises with stiffness, {1e3 * off:g} mm: {a} against {b}: "
+                             f"{_difference(strip[(a, off)], strip[(b, off)])}.")
+    for m in ("low", "middle", "high"):
+        if (m, 0.0) in strip and (m, 0.001) in strip:
+            lines.append(f"- The 1 mm offset lowers success, {m}: 1 mm against 0 mm: "
+                         f"{_difference(strip[(m, 0.001)], strip[(m, 0.0)])}.")
+    note = ("Newcombe's interval treats the two rows as independent; they run the same trials, "
+            "so it is conservative.")
+    return "\n".join([*lines, "", note])
 
 
 def write_fidelity_report(results: Mapping[str, Any], out_dir: str | Path) -> Path:
@@ -633,6 +680,10 @@ interval; the spread of the per-demonstration rates). SAC is not part of this st
 
 {_table(view)}
 
+## The paper's claims in these rows
+
+{_fidelity_claims(results)}
+
 ## Failures per condition
 
 A trial that ends in a robot error fails (`error_is_failure`); the errors are split by whether
@@ -645,6 +696,10 @@ the task was already done when the robot stopped (the peg inserted; the strip se
 {_sensitivity(results)}
 
 {_fig(results, "sensitivity", "Success per knob value and method (first demonstration)")}
+
+Every cell with a failure, and its robot errors before and after the task was done:
+
+{_cell_failures(results["sensitivity"])}
 
 ## The demonstration's force content (paper Fig. 5)
 
