@@ -135,7 +135,7 @@ def test_strip_touches_only_the_ball():
         m = spec.compile()
         d = mujoco.MjData(m)
         mujoco.mj_forward(m, d)
-        assert d.ncon == 0  # tape shapes overlap the lands and each other without contacts
+        assert d.ncon == 0  # the tape's shapes overlap each other without contacts
 
 
 def test_tape_shapes_stay_inside_the_channel():
@@ -227,8 +227,9 @@ def test_termination_force_admits_the_demonstration(demo_and_robot, dmp):
 def test_judge_reports_seating_per_segment():
     sample = A.sample_trial(np.random.default_rng(0), nominal=True)
     robot = SimulatedPanda(A.build_spec(PAR, sample), seed=0, n_substeps=A.N_SUBSTEPS)
-    j = robot.model.jnt_qposadr[robot.model.joint("strip_seg2_0").id]
-    robot.data.qpos[j] = -PAR.seat_travel
+    for k in range(PAR.press_fit_stages):  # segment 2 pressed home, every stage to its end
+        j = robot.model.jnt_qposadr[robot.model.joint(f"strip_seg2_{k}").id]
+        robot.data.qpos[j] = -PAR.seat_travel / PAR.press_fit_stages
     rec = _record_at([0.5, 0.0, 0.2])
     v = TASK.judge(rec, robot, sample)
     assert v.measurements["seated"] == [i == 2 for i in range(PAR.n_segments)]

@@ -78,7 +78,10 @@ def test_teacher_knob_scales_both_push_times_and_unknown_knobs_fail():
 
 
 def test_force_content_knobs_set_the_arm_and_phase_end_sets_alpha_z():
-    assert teacher_overrides("peg-in-hole", knob("tremor"), 1.5) == {"tremor_force": 1.5}
-    assert teacher_overrides("adhesive-strip", knob("vibration"), 0.0) == {"vibration_force": 0.0}
+    arm = get_task("peg-in-hole").teacher_arm
+    assert teacher_overrides("peg-in-hole", knob("tremor"), 1.5) == {
+        "tremor_force": 1.5, "tremor_moment": pytest.approx(5 * arm.tremor_moment)}
+    assert teacher_overrides("adhesive-strip", knob("vibration"), 0.0) == {
+        "vibration_force": 0.0, "vibration_moment": 0.0}  # off is off, moments too
     assert fit_options(knob("phase_end"), 0.01) == {"alpha_z": pytest.approx(math.log(100))}
     assert fit_options(knob("phase_end"), knob("phase_end").chosen) == {"alpha_z": 1.0}

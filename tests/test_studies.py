@@ -16,7 +16,38 @@ def test_the_fidelity_knobs_are_declared():
 
 def test_errors_split_reads_before_and_after():
     assert errors_split({"errors_before_task": 2, "errors_after_task": 5}) == "2 / 5"
+    assert errors_split({"errors_before_task": 0, "errors_after_task": 1,
+                         "errors_task_unknown": 3}) == "0 / 1 (3 stored without task_done)"
     assert errors_split({}) == "-"  # a row stored before the split existed
+
+
+def test_a_condition_counts_its_errors_by_whether_the_task_was_done(monkeypatch):
+    """The summary of a condition splits its robot errors by the stored ``task_done``: done,
+    not done, and episodes stored before results carried it; finished and terminated episodes
+    are no errors."""
+    from contact_skills import experiments as E
+
+    def row(i, outcome, done, success=False):
+        info = {} if done is None else {"task_done": done}
+        return {"id": i, "trial": i, "outcome": outcome, "reason": "cartesian_reflex",
+                "success": success, "metadata": {"info": info, "condition": "c"}}
+
+    rows = [row(0, "error", True), row(1, "error", True), row(2, "error", False),
+            row(3, "error", None), row(4, "finished", True, success=True),
+            row(5, "terminated", True)]
+    monkeypatch.setattr(E, "_episodes", lambda store, cond, seed, n: {r["trial"]: r for r in rows})
+
+    class _Store:
+        def dmp_info(self, dmp_id):
+            return {"n_basis": 100}
+
+    cond = E.Condition("K600,13", "peg-in-hole", 1, (600.0,) * 3 + (13.0,) * 3)
+    s = E._summary(_Store(), cond, E.Settings(trials=6), ran=0, seconds=0.0)
+    assert (s["errors_before_task"], s["errors_after_task"], s["errors_task_unknown"]) == (1, 2, 1)
+    assert s["successes"] == 1 and s["n"] == 6
+    pooled = E._aggregate([s, s], [0, 1])
+    assert (pooled["errors_before_task"], pooled["errors_after_task"]) == (2, 4)
+    assert pooled["errors_task_unknown"] == 2
 
 
 def test_a_tiny_study_writes_its_report_and_resumes(tmp_path):
@@ -29,7 +60,8 @@ def test_a_tiny_study_writes_its_report_and_resumes(tmp_path):
     assert len(results["strip"]) == 6 and all(r["n"] == 1 for r in results["strip"])
     for r in results["peg"] + results["strip"]:
         errors = sum(v for k, v in r["failures"].items() if k.startswith("error"))
-        assert r["errors_before_task"] + r["errors_after_task"] == errors
+        assert r["errors_before_task"] + r["errors_after_task"] == errors  # every error is a
+        assert r["errors_task_unknown"] == 0  # failure, and every new episode has task_done
     cells = {(c["label"], c["value"]): c for c in results["sensitivity"]}
     for n in ("100 basis", "1,000 basis", "10,000 basis"):  # the same trials, judged apart:
         # reading the depth alone can only add successes

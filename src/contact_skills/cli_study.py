@@ -28,8 +28,9 @@ def task_fidelity(
     out: Annotated[Path, typer.Option("--out", help="Directory of report.md and figures.")
                    ] = Path("study-task-fidelity"),
     workers: Annotated[int, typer.Option("--workers", min=1, help="Worker processes.")] = 2,
-    db: Annotated[Path, typer.Option("--db", help="SQLite database file.", dir_okay=False)
-                  ] = Path("contact-skills.db"),
+    db: Annotated[Path | None, typer.Option(
+        "--db", dir_okay=False, help="SQLite database file (default: OUT/study.db, a store of "
+        "the study's own, so that nothing an earlier model stored is reused).")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")
                        ] = False,
 ) -> None:
@@ -42,6 +43,9 @@ def task_fidelity(
     from contact_skills.studies import task_fidelity as run
 
     seeds = tuple(_parse_seeds(demos, "'--demos'"))
+    if db is None:
+        out.mkdir(parents=True, exist_ok=True)
+        db = out / "study.db"
     t0 = time.perf_counter()
     kept = f"every finished trial is kept in {db}; the same command resumes from them"
     with _ctrl_c(kept), make_executor(workers) as engine, _progress(as_json) as progress:

@@ -253,6 +253,8 @@ class Settings:
                              f"from the test and validation seeds {sorted(reserved)}")
 
     def __post_init__(self) -> None:
+        for key in self.sensitivity_knobs or ():
+            knob(key)  # ValueError naming the known knobs
         if self.concurrent_trainings < 1:
             raise ValueError(f"concurrent_trainings must be at least 1, got "
                              f"{self.concurrent_trainings}")
@@ -536,8 +538,9 @@ def _summary(store: Store, cond: Condition, settings: Settings, ran: int, second
     not_completed = Counter(_ending(r) for r in ordered
                             if r["success"] and r["outcome"] != "finished")
     # robot errors, told apart by whether the task was already done when the robot stopped
-    errors = [r for r in ordered if r["outcome"] == "error"]
-    after = sum(bool(r["metadata"].get("info", {}).get("task_done")) for r in errors)
+    # (an episode stored before results carried task_done is neither)
+    done = [r["metadata"].get("info", {}).get("task_done") for r in ordered
+            if r["outcome"] == "error"]
     return {"condition": cond.name, "method": cond.method, "task": cond.task,
             "dmp_id": cond.dmp_id, "n_basis": int(store.dmp_info(cond.dmp_id)["n_basis"]),
             "stiffness": list(cond.stiffness), "offset_y": cond.offset_y,
@@ -546,7 +549,8 @@ def _summary(store: Store, cond: Condition, settings: Settings, ran: int, second
             "success_rate": successes / len(ordered) if ordered else float("nan"),
             "failures": dict(failures.most_common()),
             "successes_not_completed": dict(not_completed.most_common()),
-            "errors_before_task": len(errors) - after, "errors_after_task": after,
+            "errors_before_task": done.count(False), "errors_after_task": done.count(True),
+            "errors_task_unknown": len(done) - done.count(False) - done.count(True),
             "episode_ids": [r["id"] for r in ordered],
             "trial_successes": [bool(r["success"]) for r in ordered], "ran": ran,
             "seconds": seconds}
@@ -574,6 +578,7 @@ def _aggregate(summaries: list[dict[str, Any]], seeds: list[int]) -> dict[str, A
             "successes_not_completed": dict(errors_when_done.most_common()),
             "errors_before_task": sum(r.get("errors_before_task", 0) for r in summaries),
             "errors_after_task": sum(r.get("errors_after_task", 0) for r in summaries),
+            "errors_task_unknown": sum(r.get("errors_task_unknown", 0) for r in summaries),
             "episode_ids": [i for r in summaries for i in r["episode_ids"]],
             "trial_successes": [k for r in summaries for k in r["trial_successes"]],
             "ran": sum(r["ran"] for r in summaries),
@@ -1153,8 +1158,8 @@ def stage_baselines(store: Store, dmps: dict[str, Any], settings: Settings, cach
 
 def stage_sensitivity(store: Store, dmps: dict[str, Any], settings: Settings, *,
                       workers: int = 1, progress: Progress = _quiet) -> list[dict[str, Any]]:
-    """Stage 7 (issue 11): every declared knob of :data:`KNOBS` at each of its values, every
-    other knob at its chosen value, for the peg's basis counts at the paper's stiffness and the
+    """Stage 7 (issue 11): every declared knob of :data:`KNOBS` (those of ``sensitivity_knobs``
+    if given) at each of its values, every other knob at its chosen value, for the peg's basis counts at the paper's stiffness and the
     strip's three fixed stiffnesses, on the first demonstration, ``sensitivity_trials`` trials a
     cell (the same trials in every cell; the chosen values' cell is the table's own condition,
     whose first trials are reused). Returns one row per (knob, value, method)."""

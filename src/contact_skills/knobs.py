@@ -105,11 +105,12 @@ KNOBS: tuple[Knob, ...] = (
     Knob("error_is_failure", "a robot error fails the trial (False: the peg's depth alone)",
          "trial", "error_is_failure", (PEG,), (True, False), ERROR_IS_FAILURE,
          "the paper's labels success / terminated / error (runtime.trials.ERROR_IS_FAILURE)"),
-    Knob("tremor", "teacher: hand tremor, 8-12 Hz (N std)", "teacher", "tremor_force",
+    Knob("tremor", "teacher: hand tremor, 8-12 Hz (N std; the moment in proportion)", "teacher",
+         "tremor_force",
          (PEG, STRIP), (0.3, 1.0, 1.5), 0.3,
          "HumanArm.tremor_force (Arch Neurol 1982;39:358: 0.24 N RMS typical, 0.85 N top)"),
-    Knob("vibration", "teacher: arm and sensor-mount vibration, 12-30 Hz (N std)", "teacher",
-         "vibration_force", (PEG, STRIP), (0.0, 0.1, 0.3), 0.1,
+    Knob("vibration", "teacher: arm and sensor-mount vibration, 12-30 Hz (N std; the moment in "
+         "proportion)", "teacher", "vibration_force", (PEG, STRIP), (0.0, 0.1, 0.3), 0.1,
          "HumanArm.vibration_force (this model's elastic joints: 0.09-0.14 N RMS in contact)"),
     Knob("phase_end", "DMP: the phase's end value z(T) = exp(-alpha_z)", "fit", "alpha_z",
          (PEG, STRIP), (math.exp(-1.0), 0.1, 0.01), math.exp(-1.0),
@@ -134,8 +135,9 @@ def knob(key: str) -> Knob:
 
 def apply_knob(task_name: str, which: Knob, value: Any, options: dict[str, Any]):
     """``(task, options)`` for a trial of ``task_name`` with ``which`` at ``value``, the other
-    trial options as given (``options`` is updated). A ``"teacher"`` knob acts through the
-    demonstration and so the DMP (:func:`teacher_overrides`), not here."""
+    trial options as given (``options`` is updated). A ``"teacher"`` or ``"fit"`` knob acts
+    through the demonstration or the fit and so the DMP (:func:`teacher_overrides`,
+    :func:`fit_options`), not here."""
     from contact_skills.runtime import get_task
 
     task = get_task(task_name)
@@ -158,13 +160,17 @@ def apply_knob(task_name: str, which: Knob, value: Any, options: dict[str, Any])
 
 
 def teacher_overrides(task: str, which: Knob, value: Any) -> dict[str, Any]:
-    """The teacher-arm fields a ``"teacher"`` knob's value sets (``push_times`` scales both
-    times; the others set their field)."""
+    """The teacher-arm fields a ``"teacher"`` knob's value sets: ``push_times`` scales both
+    times; a force knob (``tremor``, ``vibration``) sets its force and scales its moment by the
+    same factor, so that 0 switches the disturbance off."""
     from contact_skills.runtime import get_task
 
-    if which.field != "push_times":
-        return {which.field: value}
     arm = get_task(task).teacher_arm
+    if which.field.endswith("_force"):
+        moment = which.field.removesuffix("_force") + "_moment"
+        return {which.field: value, moment: getattr(arm, moment) * value / which.chosen}
+    if which.field != "push_times":
+        raise ValueError(f"unknown teacher knob field {which.field!r}")
     scale = float(str(value).lstrip("x"))
     return {"push_rise_time": scale * arm.push_rise_time,
             "push_release_time": scale * arm.push_release_time}

@@ -258,10 +258,13 @@ SPECTRA_CAPTION = ("Their spectra: what of the demonstration's tremor, vibration
 
 def errors_split(row: Mapping[str, Any]) -> str:
     """``"before / after"``: a row's robot errors before and after the task was done (the
-    peg inserted, the strip seated and on it), ``"-"`` for a row stored without the split."""
+    peg inserted, the strip seated and on it), ``"-"`` for a row stored without the split,
+    and how many of its errors were stored without ``task_done`` (earlier episodes)."""
     if "errors_before_task" not in row:
         return "-"
-    return f"{row['errors_before_task']} / {row['errors_after_task']}"
+    text = f"{row['errors_before_task']} / {row['errors_after_task']}"
+    unknown = row.get("errors_task_unknown", 0)
+    return f"{text} ({unknown} stored without task_done)" if unknown else text
 
 
 def _fig(results: Mapping[str, Any], name: str, caption: str) -> str:
@@ -672,7 +675,8 @@ def write_fidelity_report(results: Mapping[str, Any], out_dir: str | Path) -> Pa
     n, demos = results["settings"]["trials"], results["settings"]["demo_seeds"]
     text = f"""# Task fidelity: Table I's fixed-stiffness rows and the task knobs
 
-Regenerate: `contact-skills study task-fidelity --trials {n}` (a fresh store; see the CLI's help).
+Regenerate: `contact-skills study task-fidelity --trials {n} --demos {",".join(map(str, demos))}`
+(its own store, `study.db` in the output folder, unless `--db` names another).
 
 {n} test trials (seed {results["settings"]["seed"]}) on each of {len(demos)} demonstrations
 (teacher seeds {", ".join(map(str, demos))}) per row: success rate (successes/trials; 95 % Wilson

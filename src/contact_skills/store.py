@@ -530,7 +530,7 @@ class Store:
         ``alpha_z`` (the fit's default, the paper's 1), or ``None``."""
         row = self._conn.execute(
             "SELECT id FROM dmps WHERE demo_id = ? AND n_basis = ? "
-            "AND json_extract(params, '$.alpha_z') = ? ORDER BY id LIMIT 1",
+            "AND ABS(json_extract(params, '$.alpha_z') - ?) < 1e-12 ORDER BY id LIMIT 1",
             (demo_id, int(n_basis), float(alpha_z))).fetchone()
         return None if row is None else int(row["id"])
 

@@ -891,8 +891,8 @@ class SimulatedPanda(Robot):
         """Positions of the named one-degree-of-freedom scene joints (hinge: rad, slide: m).
 
         The read-only view of the scene for task judges (e.g. how far the adhesive strip's
-        segments ``strip_seg<i>`` are pressed in), so that task code needs neither MuJoCo's model
-        nor its data. Returns a copy, in the order of ``names``.
+        segments' stages ``strip_seg<i>_<k>`` are pressed in), so that task code needs neither
+        MuJoCo's model nor its data. Returns a copy, in the order of ``names``.
 
         Raises
         ------

@@ -111,8 +111,10 @@ class Trial:
         """The task's judgement of the execution so far, as a :class:`TrialResult`: a success
         if the task says so and, with ``error_is_failure``, the episode did not end in a robot
         error (:data:`ERROR_IS_FAILURE`). ``info`` carries the task's measurements, with
-        ``task_done``, the task's criterion however the episode ended (so an error after the
-        task was done is told from one before it)."""
+        ``task_done``: the task's criterion however the episode ended (so an error after the
+        task was done is told from one before it). It is the judgement's success unless the
+        task measures ``task_done`` itself, as a task whose own success asks for a finished
+        episode must (the strip does)."""
         record = self.execution.record()
         verdict = self.task.judge(record, self.robot, self.sample)
         errored = self.error_is_failure and record.outcome is Outcome.ERROR

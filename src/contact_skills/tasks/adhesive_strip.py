@@ -58,8 +58,9 @@ matrix stays well conditioned beside the arm's.
 The segment's shape (flat and channel): a box with the tape's top, and at each end a cylinder
 across the strip of ``ramp_radius`` = 13 mm whose top meets the box's (the crown's radius, so
 that the ramp a pressed segment makes up to an unpressed neighbour is the earlier model's, 2 mm
-over 7 mm). A segment lies along the chord of its 10 mm of arc, so its shapes are narrowed by the
-chord's sag at their far ends (``x^2 / (2 R)``): no ramp reaches past the channel's edges.
+over 7 mm). A segment lies along the tangent at the middle of its 10 mm of arc, so its shapes are
+narrowed by how far the tangent leaves the arc at their far ends (``x^2 / (2 R)``): no ramp
+reaches past the channel's edges.
 
 Geometry, materials and why (chosen from real parts, before any trial was run)
 ------------------------------------------------------------------------------
@@ -256,7 +257,7 @@ class AdhesiveStripParams:
         return np.array([self.arc_middle[0] + self.arc_radius, self.arc_middle[1]])
 
     def sag(self, half_length: float) -> float:
-        """How far a chord's ends, ``half_length`` from its middle along the tangent, lie off the
+        """How far a point ``half_length`` along the tangent from a point of the arc lies off the
         arc (m): ``x^2 / (2 R)``."""
         return half_length * half_length / (2 * self.arc_radius)
 
@@ -393,7 +394,8 @@ def add_fixture(spec, params: AdhesiveStripParams, sample: TrialSample | None = 
 def _segment_geoms(params: AdhesiveStripParams, name: str) -> list[dict]:
     """The collision shapes of one unpressed segment in its body frame (module docstring): the
     crown's capsule along the strip, or the flat tape's box with a ramp cylinder across each
-    end, narrowed by the chord's sag so that nothing reaches past the channel's edges."""
+    end, narrowed by the tangent's departure from the arc so that nothing reaches past the
+    channel's edges."""
     import mujoco
 
     L, w = params.segment_length, params.strip_width
@@ -517,8 +519,8 @@ def build_spec(params: AdhesiveStripParams, sample: TrialSample | None = None,
 class AdhesiveStrip(FunctionalTask):
     """The adhesive-strip task (module docstring); :meth:`judge` reads the segments' seating from
     the scene and gives ``seated`` (per segment), ``seated_fraction``, ``seating`` (per segment,
-    fraction of the travel), ``max_lateral`` (m, while low enough to touch the strip) and
-    ``off_strip``."""
+    fraction of the travel), ``max_lateral`` (m, while low enough to touch the strip),
+    ``off_strip`` and ``task_done`` (seated and on the strip, however the episode ended)."""
 
     name = NAME
     params_type = AdhesiveStripParams
