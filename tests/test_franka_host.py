@@ -33,3 +33,19 @@ def test_without_hardening_the_host_is_left_as_it_is():
         assert section.active and gc.isenabled() and gc.get_freeze_count() == 0
         assert (os.sched_getscheduler(0), os.sched_getaffinity(0)) == before
     assert section.setup.scheduler == "left as it was"
+
+
+def test_a_simulator_on_loopback_keeps_the_cpus_and_the_collector_still_stops():
+    """A robot on loopback is a simulator on this host: the motion freezes the collector but
+    leaves the scheduler and the CPU set, which the simulator's own loop needs."""
+    from contact_skills.robot.franka_host import is_loopback
+
+    assert is_loopback("127.0.0.1") and is_loopback("::1") and is_loopback("localhost")
+    assert not is_loopback("172.16.0.2") and not is_loopback("robot.local")
+    before = (os.sched_getscheduler(0), os.sched_getaffinity(0))
+    section = MotionSection(shared_host=True)
+    with section:
+        assert not gc.isenabled() and section.setup.collector == "frozen and off"
+        assert (os.sched_getscheduler(0), os.sched_getaffinity(0)) == before
+        assert "loopback" in section.setup.scheduler and "loopback" in section.setup.cpu
+    assert gc.isenabled()

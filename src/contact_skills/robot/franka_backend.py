@@ -56,7 +56,7 @@ from contact_skills.robot.franka import (
     joint_move_duration,
     pose_of,
 )
-from contact_skills.robot.franka_host import HostSetup, MotionSection
+from contact_skills.robot.franka_host import HostSetup, MotionSection, is_loopback
 from contact_skills.robot.guiding import MAX_BRAKE_CYCLES, GuidingLaw
 from contact_skills.robot.interface import DT, Robot, RobotState
 from contact_skills.robot.limits import CARTESIAN_INVALID_FRAME
@@ -134,7 +134,7 @@ class FrankaRobot(Robot):
                                  p_c=self._state.p_c, q_c=self._state.q_c,
                                  robot=self.robot_name)
         self._moving = False
-        self._section = MotionSection(config.harden_loop)
+        self._section = MotionSection(config.harden_loop, shared_host=is_loopback(config.host))
         self.joint_move_stops: list[str] = []
         """The stream errors joint moves rode out (:meth:`move_to_joint_positions`), oldest
         first: a host that keeps losing cycles shows here before it fails a move."""

@@ -18,6 +18,11 @@ Python loop meets come from the host, not from the loop's own work:
   from CPU 0, where most interrupts land): a thread that stays on one core keeps its caches
   and is not migrated in the middle of a cycle.
 
+A robot on loopback is a simulator on this same host (franka-sim): its 1 kHz loop needs these
+CPUs too, and a real-time thread pinned to one of them takes it from the simulator whenever it
+wakes, so for it the scheduler and the CPU are left alone (:func:`is_loopback`); the collector is
+still frozen.
+
 Each is taken where the system allows and reported where it does not (:class:`HostSetup`,
 which ``contact-skills robot doctor`` prints): without the privilege (``rtprio`` in
 ``/etc/security/limits.conf``) the scheduler request fails with ``EPERM`` and the loop runs at
@@ -28,11 +33,22 @@ that a learner's updates between episodes never run at real-time priority.
 from __future__ import annotations
 
 import gc
+import ipaddress
 import os
 from dataclasses import asdict, dataclass
 from typing import Self
 
-__all__ = ["HostSetup", "MotionSection", "request_fifo"]
+__all__ = ["HostSetup", "MotionSection", "is_loopback", "request_fifo"]
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` (an address or ``localhost``) is this machine's loopback."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
 
 
 def request_fifo() -> tuple[tuple[int, os.sched_param] | None, str]:
@@ -69,10 +85,12 @@ _UNTOUCHED = HostSetup("left as it was", "left as it was", "left as it was")
 class MotionSection:
     """Marks a motion running (:attr:`active`); with ``harden`` (module docstring) the collector
     is frozen and off, the thread at real-time priority and on one CPU while it runs, and all
-    three back as they were at its end. :attr:`setup` says what the last motion took."""
+    three back as they were at its end; with ``shared_host`` (a simulator on loopback) only the
+    collector. :attr:`setup` says what the last motion took."""
 
-    def __init__(self, harden: bool = True) -> None:
+    def __init__(self, harden: bool = True, shared_host: bool = False) -> None:
         self.harden = harden
+        self.shared_host = shared_host
         self.active = False
         self.setup = _UNTOUCHED
         self._collector = False
@@ -83,7 +101,10 @@ class MotionSection:
         if self.active:
             return
         self.active = True
-        if self.harden:
+        if self.harden and self.shared_host:
+            alone = "left as it was: the robot is a simulator on this host (loopback)"
+            self.setup = HostSetup(self._stop_collector(), alone, alone)
+        elif self.harden:
             self.setup = HostSetup(self._stop_collector(), self._take_priority(),
                                    self._take_cpu())
 
