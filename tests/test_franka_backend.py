@@ -39,6 +39,14 @@ from contact_skills.spatial import quat_conj, quat_rotate
 
 TCP = (0.0, 0.0, 0.1)  # a 10 cm tool along the flange axis: the backend must make it libfranka's EE
 
+ON_FRANKA_SIM = pytest.mark.flaky(reruns=3, reruns_delay=2)
+"""For every test that runs against franka-sim: up to three reruns. franka-sim is a Python 1 kHz
+server on the same two cores as the client, so a stall of 20 ms on either side (the machine's
+load) ends a motion with ``communication_constraints_violation``, which is the host and not the
+code under test (the clean-clone CI runs of 2026-12-21 lost one test each so, a different one
+each time); a rerun repeats the same scenario from a fresh start."""
+pytestmark = ON_FRANKA_SIM
+
 
 @contextlib.contextmanager
 def running_sim(where: Path, hand: HandPush | None = None) -> Iterator[FrankaSim]:

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 from test_franka_backend import (  # noqa: F401  (franka_sim: the fixture)
     JOINT_SPEED,
+    ON_FRANKA_SIM,
     _store_dmp,
     connect,
     franka_sim,
@@ -29,6 +30,8 @@ from contact_skills.robot.limits import CARTESIAN_VELOCITY_DISCONTINUITY, ERROR_
 from contact_skills.robot.panda import PANDA_Q_REST
 from contact_skills.runtime import get_task
 from contact_skills.store import Store
+
+pytestmark = ON_FRANKA_SIM  # test_franka_backend.ON_FRANKA_SIM: why
 
 TCP = (0.0, 0.0, 0.1)
 SRC = str(Path(__file__).resolve().parents[1] / "src")

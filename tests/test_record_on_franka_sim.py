@@ -20,19 +20,21 @@ import numpy as np
 import pylibfranka  # noqa: F401  (a missing binding fails here, as it must)
 import pytest
 from rdt_process import CPF, CPT, rdt_sensor
-from test_franka_backend import JOINT_SPEED, running_sim
+from test_franka_backend import JOINT_SPEED, ON_FRANKA_SIM, running_sim
 from typer.testing import CliRunner
 
 from contact_skills.cli import app
+from contact_skills.recording import MAX_FILLED_GAP
 from contact_skills.robot.franka import FrankaConfig
 from contact_skills.robot.franka_fr3 import FR3Robot
 from contact_skills.robot.franka_sim import HandPush
 from contact_skills.robot.guiding import GUIDING_DAMPING
 from contact_skills.robot.interface import DT
 from contact_skills.robot.panda import PANDA_Q_REST, build_panda
-from contact_skills.recording import MAX_FILLED_GAP
 from contact_skills.robot.wrench_source import shift_wrench
 from contact_skills.store import Store
+
+pytestmark = ON_FRANKA_SIM  # test_franka_backend.ON_FRANKA_SIM: why
 
 TCP = (0.0, 0.0, 0.1)
 PUSH = HandPush(force=(0.0, 1.5, 0.0))  # a hand pushing the flange along the base's +y

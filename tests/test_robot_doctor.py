@@ -14,8 +14,14 @@ import json
 
 import numpy as np
 import pytest
-from test_franka_backend import JOINT_SPEED, TCP, connect, franka_sim  # noqa: F401  (the fixture)
 from rdt_process import CPF, rdt_sensor
+from test_franka_backend import (  # noqa: F401  (franka_sim: the fixture)
+    JOINT_SPEED,
+    ON_FRANKA_SIM,
+    TCP,
+    connect,
+    franka_sim,
+)
 from typer.testing import CliRunner
 
 from contact_skills import hardware as hw
@@ -24,6 +30,8 @@ from contact_skills.robot.franka_fr3 import FR3Robot
 from contact_skills.robot.panda import PANDA_Q_REST
 from contact_skills.robot.wrench_calibration import load_wrench_bias
 from contact_skills.spatial import quat_rotate
+
+pytestmark = ON_FRANKA_SIM  # test_franka_backend.ON_FRANKA_SIM: why
 
 DM, COM = 0.2, np.array([0.01, -0.015, 0.04])  # the unmodelled mass, TCP frame
 
