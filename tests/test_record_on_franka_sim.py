@@ -20,7 +20,7 @@ import numpy as np
 import pylibfranka  # noqa: F401  (a missing binding fails here, as it must)
 import pytest
 from rdt_process import CPF, CPT, rdt_sensor
-from test_franka_backend import JOINT_SPEED, ON_FRANKA_SIM, running_sim
+from test_franka_backend import JOINT_SPEED, running_sim
 from typer.testing import CliRunner
 
 from contact_skills.cli import app
@@ -34,7 +34,10 @@ from contact_skills.robot.panda import PANDA_Q_REST, build_panda
 from contact_skills.robot.wrench_source import shift_wrench
 from contact_skills.store import Store
 
-pytestmark = ON_FRANKA_SIM  # test_franka_backend.ON_FRANKA_SIM: why
+# ON_FRANKA_SIM's reruns, more of them and further apart: a recording also needs the fake RDT
+# sensor's process to stream within the 10 ms staleness limit, and a clean-clone CI run on a
+# loaded machine lost all four attempts to a stale record (11 ms) right after the Ray tests
+pytestmark = pytest.mark.flaky(reruns=5, reruns_delay=10)
 
 TCP = (0.0, 0.0, 0.1)
 PUSH = HandPush(force=(0.0, 1.5, 0.0))  # a hand pushing the flange along the base's +y
