@@ -1452,6 +1452,19 @@ def _sac_pair(store: Store, sac: dict[str, Any]):
     return load_record(store, orig[k]), load_record(store, off[k])
 
 
+def peg_force_figures(demo, rollouts: dict[int, Any], fig_dir: Path) -> dict[str, Path]:
+    """The peg demonstration's wrench against each DMP's ``F_d`` (``rollouts``: basis count ->
+    rollout) and their spectra (paper Fig. 5): ``peg_forces`` and ``peg_force_spectra``."""
+    from contact_skills import plots
+
+    fits = {f"DMP, {n:,} basis": (r.t, r.wrenches) for n, r in rollouts.items()}
+    t = demo.t - demo.t[0]
+    return {"peg_forces": plots.plot_force_fits(t, demo.wrenches, fits,
+                                                fig_dir / "peg_force_fits.png"),
+            "peg_force_spectra": plots.plot_force_spectra(t, demo.wrenches, fits,
+                                                          fig_dir / "peg_force_spectra.png")}
+
+
 def _figures(store: Store, results: dict[str, Any], settings: Settings, out: Path
              ) -> dict[str, str]:
     """Every figure of the report, from the store; returns name -> path relative to ``out``."""
@@ -1468,11 +1481,7 @@ def _figures(store: Store, results: dict[str, Any], settings: Settings, out: Pat
     figs["peg_paths"] = plots.plot_paths_3d(
         demo.positions, {f"DMP, {n:,} basis": r.positions for n, r in rollouts.items()},
         fig_dir / "peg_paths_3d.png")
-    fits = {f"DMP, {n:,} basis": (r.t, r.wrenches) for n, r in rollouts.items()}
-    figs["peg_forces"] = plots.plot_force_fits(demo.t - demo.t[0], demo.wrenches, fits,
-                                               fig_dir / "peg_force_fits.png")
-    figs["peg_force_spectra"] = plots.plot_force_spectra(demo.t - demo.t[0], demo.wrenches, fits,
-                                                         fig_dir / "peg_force_spectra.png")
+    figs.update(peg_force_figures(demo, rollouts, fig_dir))
     sac = results["sac"]
     runs = sac.get("runs", [sac])
     if len(runs) > 1:

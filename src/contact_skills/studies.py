@@ -26,6 +26,7 @@ from contact_skills.experiments import (
     Settings,
     _json_default,
     _quiet,
+    peg_force_figures,
     stage_dmps,
     stage_peg_sweep,
     stage_sensitivity,
@@ -101,14 +102,9 @@ def _figures(store: Store, results: dict[str, Any], out: Path) -> dict[str, str]
     fig_dir = out / "figures"
     peg = results["dmps"][PEG]
     demo = store.get_demonstration(peg["demo_id"])
-    fits = {f"DMP, {int(n):,} basis": store.get_dmp(d["dmp_id"]).rollout(dt=1 / demo.sample_rate)
-            for n, d in peg["dmps"].items()}
-    series = {label: (r.t, r.wrenches) for label, r in fits.items()}
-    t = demo.t - demo.t[0]
-    figs = {"peg_forces": plots.plot_force_fits(t, demo.wrenches, series,
-                                                fig_dir / "peg_force_fits.png"),
-            "peg_force_spectra": plots.plot_force_spectra(t, demo.wrenches, series,
-                                                          fig_dir / "peg_force_spectra.png"),
+    rollouts = {int(n): store.get_dmp(d["dmp_id"]).rollout(dt=1 / demo.sample_rate)
+                for n, d in peg["dmps"].items()}
+    figs = {**peg_force_figures(demo, rollouts, fig_dir),
             "sensitivity": plots.plot_sensitivity(results["sensitivity"],
                                                   fig_dir / "sensitivity.png")}
     return {k: str(v.relative_to(out)) for k, v in figs.items()}
