@@ -28,6 +28,11 @@ def _default(k) -> object:
         alpha_z = inspect.signature(ContactDMP.fit).parameters["alpha_z"].default
         return math.exp(-alpha_z)
     task = get_task(k.tasks[0])
+    if k.where == "physics":  # every task's own default, and the Physics default, agree
+        from contact_skills.robot.physics import Physics
+
+        assert {get_task(t).n_substeps for t in k.tasks} == {getattr(Physics(), k.field)}
+        return task.n_substeps
     if k.where == "teacher" and k.field != "push_times":
         return getattr(task.teacher_arm, k.field)
     if k.where == "termination":
@@ -54,6 +59,8 @@ def test_every_value_reaches_the_trial(k):
                 assert options[k.field] == value
             elif k.where == "robot":
                 assert options["robot_options"] == {k.field: value}
+            elif k.where == "physics":
+                assert getattr(options["physics"], k.field) == value
             elif k.where == "sensor":
                 assert getattr(options["robot_options"]["ft_sensor"], k.field) == value
             elif k.where == "termination":

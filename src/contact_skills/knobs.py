@@ -34,7 +34,8 @@ class Knob:
     where
         Where the value goes: ``"robot"`` (a keyword of the simulated robot), ``"sensor"`` (a
         keyword of its :class:`~contact_skills.robot.ft_sensor.Axia80`), ``"trial"`` (a
-        keyword of :func:`~contact_skills.runtime.trials.start_trial`), ``"task"`` (a field of
+        keyword of :func:`~contact_skills.runtime.trials.start_trial`), ``"physics"`` (a field
+        of the trial's :class:`~contact_skills.robot.physics.Physics`), ``"task"`` (a field of
         the task's parameters), ``"termination"`` (a field of the task's termination rule),
         ``"teacher"`` (a field of the teacher's arm: new demonstrations and fits) or ``"fit"``
         (the DMP fit's phase: new fits of the same demonstration, :func:`fit_options`).
@@ -118,6 +119,10 @@ KNOBS: tuple[Knob, ...] = (
     Knob("push_times", "teacher: push onset and release times, scaled (x0: a 1 ms step)",
          "teacher", "push_times", (PEG, STRIP), ("x0", "x0.5", "x1", "x2"), "x1",
          "HumanArm.push_rise_time / push_release_time (Mathern et al. 2018)"),
+    Knob("substeps", "MuJoCo steps per 1 ms control cycle (implicitfast)", "physics",
+         "n_substeps", (PEG, STRIP), (2, 4, 8), 4,
+         "the tasks' N_SUBSTEPS: a 2 ms contact time constant over several steps "
+         "(bench/convergence.py measures the agreement)"),
     Knob("force_threshold", "strip: termination force threshold e_term,F (N)", "termination",
          "force", (STRIP,), (3.0, 6.0, 10.0, 15.0), 10.0,
          "adhesive_strip.TERMINATION (the demonstrations' own replays must pass)"),
@@ -143,6 +148,10 @@ def apply_knob(task_name: str, which: Knob, value: Any, options: dict[str, Any])
     task = get_task(task_name)
     if which.where == "trial":
         options[which.field] = value
+    elif which.where == "physics":
+        from contact_skills.robot.physics import Physics
+
+        options["physics"] = Physics(**{which.field: value})
     elif which.where == "robot":
         options["robot_options"] = {which.field: value}
     elif which.where == "sensor":

@@ -18,7 +18,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -29,6 +29,9 @@ from contact_skills.runtime.execution import EpisodeRecord, Execution, Outcome, 
 from contact_skills.runtime.executor import Executor, executor_for
 from contact_skills.runtime.stiffness import StiffnessSource
 from contact_skills.runtime.task import Task, TrialSample
+
+if TYPE_CHECKING:
+    from contact_skills.robot.physics import Physics
 
 __all__ = ["ERROR_IS_FAILURE", "Trial", "TrialResult", "TrialSet", "compile_kernels", "failure_label", "run_trial",
            "run_trial_sets", "run_trials", "shifted", "start_trial", "trial_rng"]
@@ -132,7 +135,8 @@ def start_trial(task: Task, dmp: ContactDMP, K0: ArrayLike, *, seed: int, trial:
                 termination: TerminationRule | None = None,
                 robot_options: Mapping[str, Any] | None = None,
                 goal_offset: ArrayLike | None = None,
-                error_is_failure: bool = ERROR_IS_FAILURE) -> Trial:
+                error_is_failure: bool = ERROR_IS_FAILURE,
+                physics: Physics | None = None) -> Trial:
     """Sample trial ``(seed, trial)`` of ``task`` and make it ready to run at stiffness ``K0``.
 
     The robot is placed at the task's start pose (plus the trial's start-pose error and the
@@ -144,15 +148,21 @@ def start_trial(task: Task, dmp: ContactDMP, K0: ArrayLike, *, seed: int, trial:
     DMP to a measured goal (:meth:`~contact_skills.dmp.ContactDMP.retarget`: the robot starts
     where the re-targeted movement starts). ``offset`` is the paper's shifted base frame: the
     reference and the robot's start move, the fixture does not. ``error_is_failure``: see
-    :data:`ERROR_IS_FAILURE`.
+    :data:`ERROR_IS_FAILURE`. ``physics`` replaces the scene's numerical settings (sub-steps,
+    integrator, solver; :class:`~contact_skills.robot.physics.Physics`); ``None`` keeps the
+    task's.
     """
     from contact_skills.robot.limits import FCILimitChecker
     from contact_skills.robot.mujoco_panda import SimulatedPanda
 
     sample = task.sample_trial(trial_rng(seed, trial), nominal=nominal)
     off = np.asarray(offset, dtype=float).reshape(3)
-    robot = SimulatedPanda(task.build_spec(sample), seed=sample.seed,
-                           n_substeps=task.n_substeps, limit_checker=FCILimitChecker(),
+    spec = task.build_spec(sample)
+    if physics is not None:
+        physics.apply(spec)
+    robot = SimulatedPanda(spec, seed=sample.seed,
+                           n_substeps=task.n_substeps if physics is None else physics.n_substeps,
+                           limit_checker=FCILimitChecker(),
                            **dict(robot_options or {}))
     p0, q0 = task.start_pose()
     start_shift, goal = (np.zeros(3), None) if goal_offset is None else dmp.retarget(goal_offset)

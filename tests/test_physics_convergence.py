@@ -1,0 +1,66 @@
+"""The trial's numerical settings (robot.physics) and the convergence study's verdicts."""
+
+from __future__ import annotations
+
+import mujoco
+import pytest
+
+from contact_skills import convergence as C
+from contact_skills.robot.physics import Physics
+from contact_skills.runtime import get_task
+from contact_skills.runtime.trials import start_trial
+
+
+@pytest.mark.parametrize("bad, message", [
+    ({"n_substeps": 0}, "n_substeps"), ({"n_substeps": 1.5}, "n_substeps"),
+    ({"integrator": "leapfrog"}, "unknown integrator 'leapfrog'"),
+    ({"iterations": 0}, "iterations"), ({"tolerance": -1.0}, "tolerance"),
+])
+def test_bad_settings_are_refused_with_the_field_named(bad, message):
+    with pytest.raises(ValueError, match=message):
+        Physics(**bad)
+
+
+def test_a_trial_runs_at_the_settings_it_is_given():
+    from contact_skills.demos import make_demonstration
+    from contact_skills.dmp import ContactDMP
+
+    task = get_task("peg-in-hole")
+    dmp = ContactDMP.fit(make_demonstration(task, 0), 20)
+    physics = Physics(2, "euler", iterations=7, tolerance=1e-5)
+    trial = start_trial(task, dmp, task.stiffness, seed=0, trial=0, physics=physics)
+    opt = trial.robot.model.opt
+    assert trial.robot.n_substeps == 2 and opt.timestep == pytest.approx(5e-4)
+    assert opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
+    assert (opt.iterations, opt.tolerance) == (7, pytest.approx(1e-5))
+    t0 = trial.robot.data.time
+    trial.execution.run(50)  # 50 cycles: 100 physics steps of 0.5 ms
+    assert trial.robot.data.time - t0 == pytest.approx(0.05, abs=1e-9)
+    default = start_trial(task, dmp, task.stiffness, seed=0, trial=0)
+    assert default.robot.n_substeps == task.n_substeps == Physics().n_substeps
+
+
+def _row(setting, trial, success=True, ending="finished", rms=0.0, peak=10.0, cycles=1000,
+         cpu=1.0):
+    return {"setting": setting, "task": "t", "condition": "c", "teacher": 0, "trial": trial,
+            "success": success, "ending": ending, "rms_force": rms, "peak_force": peak,
+            "penetration": 1e-5, "error": ending.startswith("error"), "cycles": cycles,
+            "cpu_seconds": cpu}
+
+
+def test_a_setting_converges_only_inside_both_tolerances_and_the_cheapest_is_chosen():
+    ref = C.REFERENCE.label
+    rows = [_row(ref, i, rms=None, cpu=4.0) for i in range(100)]
+    # 98 of 100 outcomes agree and the median RMS is inside: converged
+    rows += [_row("a", i, success=i >= 2, ending="finished" if i >= 2 else "terminated: Fz",
+                  rms=0.1, cpu=1.0) for i in range(100)]
+    # 97 agree: not converged, though cheaper
+    rows += [_row("b", i, success=i >= 3, rms=0.1, cpu=0.5) for i in range(100)]
+    # outcomes agree, median RMS 0.2 N > 0.173 N: not converged
+    rows += [_row("c", i, rms=0.2, cpu=0.5) for i in range(100)]
+    summary = {s["setting"]: s for s in C.summarise(rows)}
+    assert summary["a"]["success_agreement"] == pytest.approx(0.98)
+    assert summary["a"]["ending_agreement"] == pytest.approx(0.98)
+    assert [summary[k]["converged"] for k in (ref, "a", "b", "c")] == [True, True, False, False]
+    assert summary["a"]["cpu_per_sim_second"] == pytest.approx(1.0)
+    assert C.choose(list(summary.values())) == "a"
