@@ -19,23 +19,32 @@ ball tool over a box plate, one 1 ms step; this bench's earlier scene). Each is 
   demonstration's), so the admittance brings the tool down and presses; everything timed runs
   pressed (checked and printed: contacts, about 10 N, no error).
 
-Loops, each timed ``repeats`` times on ``n`` consecutive cycles, taking turns, best run reported
-(the machine is shared: the best run is the least disturbed one):
+Loops, each timed ``repeats`` times on ``n`` consecutive cycles (``paired_times``), best run
+reported (the machine is shared: the best run is the least disturbed one). All of them run the
+same physics states, checked bit for bit:
 
 - ``full``: ``Execution.run(n)`` at the task's stiffness and termination rule: reference lookup,
   F/T low-pass, termination check, gain limiter, admittance (eq. 1, 10), the FCI limit checks
   (``robot.limits.FCILimitChecker``, unless ``--no-limits``), IK + joint impedance, the physics
   sub-steps, pose, twist and F/T measurement. One long execution, timed chunk by chunk.
-- ``robot``: ``SimulatedPanda.command`` + ``read_state`` with the execution's last command held
-  (no admittance, no execution loop), as this bench measured before.
-- ``bare``: ``mujoco.mj_step`` ``n_substeps`` times per cycle in a plain Python loop on a copy of
-  the pressed state (an own ``MjData``, restored before each repeat), same model, fixed ``ctrl``.
-
+- ``bare``: ``mujoco.mj_step(m, d, n_substeps)`` per cycle in a plain Python loop from a copy of
+  the state at the chunk's start (an own ``MjData``), same model, each cycle's ``ctrl`` the one
+  ``full`` sent (logged on a twin robot pressed alike and run alongside, untimed). Its end
+  state equals ``full``'s.
+- ``arm``: the same replay with contacts disabled: the arm's own physics.
 - ``loop``: the same ``Execution.run(n)`` on a stand-in robot that reads one fixed (pressed) state
   and ignores commands: the execution loop alone.
 
 The cost per cycle is attributed as ``full = bare (physics) + loop + the rest`` (the robot's IK,
-impedance, FCI checks and sensor model, and their Python calls).
+impedance, FCI checks and sensor model, and their Python calls), the rest taken run by run (the
+loops of one run follow each other, so a busy spell hits them alike) and reported as the median
+of the runs with its range. Before, this bench subtracted the best ``bare`` and ``loop`` runs
+from the best ``full`` run, and its ``bare`` held one command: on the loaded machine the rest
+then swung from -21 to +79 us per cycle between runs of one scene (the best runs of different
+loops come from different spells of load), and a held command lets the arm settle, so the
+contact solver converges from its warm start in fewer iterations and the physics is cheaper
+than the trial's (``bench/profile_cycle.py`` prints both). ``bench/profile_cycle.py`` splits
+one cycle part by part.
 
 Targets: (issue 3) the full stack >= 20,000 cycles/s on one core and <= 3x the bare ``mj_step``
 cost of the same scene per cycle, pressed; (issue 15) the peg-in-hole scene's full stack
@@ -59,7 +68,6 @@ import argparse
 import json
 import sys
 import time
-from collections.abc import Callable
 from functools import partial
 
 import mujoco
@@ -165,41 +173,104 @@ class HeldRobot(Robot):
         return self.state
 
 
-def best_rates(loops: dict[str, Callable[[int], None]], n: int, repeats: int) -> dict[str, float]:
-    """Cycles/s of each loop, best of ``repeats`` runs of ``n`` cycles; the loops take turns
-    within each repeat, so that a busy spell on the shared machine hits them alike."""
-    best = dict.fromkeys(loops, np.inf)
+def log_controls(robot: SimulatedPanda, ex: Execution, n: int, out: np.ndarray) -> None:
+    """``ex.run(n)`` with ``robot.data.ctrl`` logged after every command into ``out`` (n, nu)."""
+    command, ctrl, i = robot.command, robot.data.ctrl, 0
+
+    def logged(p, q) -> None:
+        nonlocal i
+        command(p, q)
+        out[i] = ctrl
+        i += 1
+
+    robot.command = logged  # the execution looks the method up every cycle
+    try:
+        ex.run(n)
+    finally:
+        del robot.command
+    if i != n:
+        raise RuntimeError(f"the twin ran {i} of {n} cycles")
+
+
+def replay(m: mujoco.MjModel, d: mujoco.MjData, start: mujoco.MjData, controls: np.ndarray,
+           n_substeps: int) -> float:
+    """Bare physics: from ``start``, per cycle set the logged control and ``mj_step`` the
+    sub-steps in one call; returns the seconds of the stepping."""
+    mujoco.mj_copyData(d, m, start)
+    ctrl, step = d.ctrl, mujoco.mj_step
+    t = time.perf_counter()
+    for row in controls:
+        ctrl[:] = row
+        step(m, d, n_substeps)
+    return time.perf_counter() - t
+
+
+def paired_times(robot: SimulatedPanda, ex: Execution, twin: SimulatedPanda, twin_ex: Execution,
+                 n: int, repeats: int, loop: Execution | None = None) -> dict[str, list[float]]:
+    """Seconds per run of ``n`` cycles, ``repeats`` runs, of the loops on the same states:
+
+    - ``full``: ``ex.run(n)``;
+    - ``bare``: :func:`replay` of those cycles' physics from ``robot``'s state at the run's
+      start, with the controls ``full`` sent (logged on ``twin``, built and pressed like
+      ``robot`` and run alongside it untimed: both are checked bit for bit, and so is the
+      replay's end state against ``full``'s);
+    - ``arm``: the same replay with contacts disabled (the arm's own physics);
+    - ``loop`` (with ``loop``, an execution on a stand-in robot): the execution loop alone.
+
+    Within a run the loops follow each other, so a busy spell on the shared machine hits the
+    loops of one run alike; the attribution ``full - bare - loop`` is taken within a run."""
+    m, d = robot.model, robot.data
+    n_sub = robot.n_substeps
+    start, d_bare = mujoco.MjData(m), mujoco.MjData(m)
+    controls = np.empty((n, m.nu))
+    no_contact = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    times: dict[str, list[float]] = {"full": [], "bare": [], "arm": []}
+    if loop is not None:
+        times["loop"] = []
     for _ in range(repeats):
-        for name, fn in loops.items():
+        mujoco.mj_copyData(start, m, d)
+        t = time.perf_counter()
+        ex.run(n)
+        times["full"].append(time.perf_counter() - t)
+        log_controls(twin, twin_ex, n, controls)
+        if not (np.array_equal(twin.data.qpos, d.qpos) and np.array_equal(twin.data.qvel, d.qvel)):
+            raise RuntimeError("the twin robot diverged from the timed one")
+        times["bare"].append(replay(m, d_bare, start, controls, n_sub))
+        if not (np.array_equal(d_bare.qpos, d.qpos) and np.array_equal(d_bare.qvel, d.qvel)):
+            raise RuntimeError("the bare replay did not run the full stack's physics states")
+        flags = m.opt.disableflags
+        m.opt.disableflags = flags | no_contact
+        try:
+            times["arm"].append(replay(m, d_bare, start, controls, n_sub))
+        finally:
+            m.opt.disableflags = flags
+        if loop is not None:
             t = time.perf_counter()
-            fn(n)
-            best[name] = min(best[name], time.perf_counter() - t)
-    return {name: n / t for name, t in best.items()}
+            loop.run(n)
+            times["loop"].append(time.perf_counter() - t)
+    return times
 
 
 def free_rates(name: str, n: int, repeats: int, limits: bool) -> dict[str, float]:
-    """Cycles/s of the full stack and of the bare physics with the tool ``FREE_LIFT`` above the
-    press's start, held there without force (no contact: checked)."""
+    """Cycles/s of the full stack and of the bare physics (the same states) with the tool
+    ``FREE_LIFT`` above the press's start, held there without force (no contact: checked)."""
     factory, n_substeps = SCENES[name]
-    robot = factory(n_substeps, FCILimitChecker() if limits else None, lift=FREE_LIFT)
+
+    def held() -> tuple[SimulatedPanda, Execution]:
+        robot = factory(n_substeps, FCILimitChecker() if limits else None, lift=FREE_LIFT)
+        state = robot.read_state()
+        ref = press_reference(state.p.copy(), state.q.copy(), (repeats + 2) * n, force=0.0)
+        ex = Execution(robot, ref, P.STIFFNESS, termination=P.TERMINATION, wrench_cutoff=50.0)
+        ex.run(n)
+        return robot, ex
+
+    (robot, ex), (twin, twin_ex) = held(), held()
+    times = paired_times(robot, ex, twin, twin_ex, n, repeats)
     state = robot.read_state()
-    ref = press_reference(state.p.copy(), state.q.copy(), (repeats + 2) * n, force=0.0)
-    ex = Execution(robot, ref, P.STIFFNESS, termination=P.TERMINATION, wrench_cutoff=50.0)
-    ex.run(n)
-    m, d = robot.model, robot.data
-    snapshot, d_bare = mujoco.MjData(m), mujoco.MjData(m)
-    mujoco.mj_copyData(snapshot, m, d)
-
-    def bare(k: int) -> None:
-        mujoco.mj_copyData(d_bare, m, snapshot)
-        for _ in range(k * n_substeps):
-            mujoco.mj_step(m, d_bare)
-
-    rates = best_rates({"full": ex.run, "bare": bare}, n, repeats)
-    if ex.done or state.error is not None or d.ncon:
-        raise RuntimeError(f"free space was not free: {d.ncon} contacts, {ex.outcome}, "
+    if ex.done or state.error is not None or robot.data.ncon:
+        raise RuntimeError(f"free space was not free: {robot.data.ncon} contacts, {ex.outcome}, "
                            f"{state.error}")
-    return rates
+    return {k: n / min(v) for k, v in times.items()}
 
 
 def pressed(name: str, n: int, repeats: int, limits: bool) -> tuple[SimulatedPanda, Execution]:
@@ -223,79 +294,49 @@ def bench_scene(name: str, n: int, repeats: int, limits: bool) -> dict:
     n_substeps = SCENES[name][1]
     free = free_rates(name, n, repeats, limits)
     robot, ex = pressed(name, n, repeats, limits)
+    twin, twin_ex = pressed(name, n, repeats, limits)  # the same press: logs the controls
     state = robot.read_state()
-    m, d = robot.model, robot.data
+    d = robot.data
     pressed_state = {
         "error": state.error,
         "contacts": int(d.ncon),
         "pressed_mm": round(1e3 * float(ex.reference.positions[0, 2] - state.p[2]), 3),
         "force_N": round(float(-state.wrench[2]), 2),
     }
-    snapshot = mujoco.MjData(m)  # the pressed state, for the bare loop (own MjData)
-    mujoco.mj_copyData(snapshot, m, d)
-    d_bare = mujoco.MjData(m)
     ex_alone = Execution(HeldRobot(state.copy()), ex.reference, P.STIFFNESS,
                          termination=P.TERMINATION)
-    # the robot alone on a robot of its own: holding one command would advance the robot's
-    # clock under the execution, which then steps those cycles (Execution keeps robot time)
-    held, held_ex = pressed(name, n, repeats, limits)
-    held_state = held.read_state()
-
-    def full(k: int) -> None:
-        ex.run(k)
-
-    def loop_alone(k: int) -> None:
-        ex_alone.run(k)
-
-    def robot_only(k: int) -> None:  # holds the last command of its execution
-        command, read = held.command, held.read_state
-        p_c, q_c = held_state.p_c.copy(), held_state.q_c.copy()
-        for _ in range(k):
-            command(p_c, q_c)
-            read()
-
-    def bare(k: int) -> None:
-        mujoco.mj_copyData(d_bare, m, snapshot)
-        step = mujoco.mj_step
-        for _ in range(k * n_substeps):
-            step(m, d_bare)
-
-    def arm_alone(k: int) -> None:  # the same physics with contacts disabled: the arm's own cost
-        flags = m.opt.disableflags
-        m.opt.disableflags = flags | int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
-        try:
-            bare(k)
-        finally:
-            m.opt.disableflags = flags
-
-    rates = best_rates({"full": full, "robot": robot_only, "bare": bare, "loop": loop_alone,
-                        "arm": arm_alone}, n, repeats)
-    if ex.done or state.error is not None or held_state.error is not None:
-        raise RuntimeError(f"the press ended during the timing: {ex.outcome}: {state.error}, "
-                           f"{held_state.error}")
+    times = paired_times(robot, ex, twin, twin_ex, n, repeats, loop=ex_alone)
+    if ex.done or state.error is not None:
+        raise RuntimeError(f"the press ended during the timing: {ex.outcome}: {state.error}")
     pressed_state["force_after_N"] = round(float(-state.wrench[2]), 2)
-    rate_full, rate_robot, rate_bare, rate_loop = (rates[k] for k in ("full", "robot", "bare",
-                                                                      "loop"))
+    rates = {k: n / min(v) for k, v in times.items()}
+    rate_full, rate_bare, rate_loop = rates["full"], rates["bare"], rates["loop"]
+    # the robot's part, run by run (full, bare and loop of one run saw the same machine)
+    rest = 1e6 / n * (np.array(times["full"]) - times["bare"] - np.array(times["loop"]))
+    robot_us = float(np.median(rest))
     return {
         "scene": name,
         "n_substeps": n_substeps,
         **pressed_state,
         "full_cycles_per_s": round(rate_full),
-        "robot_cycles_per_s": round(rate_robot),
+        "robot_cycles_per_s": round(1e6 / robot_us) if robot_us > 0 else None,
         "bare_cycles_per_s": round(rate_bare),
         "bare_mj_step_per_s": round(rate_bare * n_substeps),
         "ratio_full_over_bare": round(rate_bare / rate_full, 2),
-        "ratio_robot_over_bare": round(rate_bare / rate_robot, 2),
+        "ratio_full_over_bare_by_run": [round(f / b, 3) for f, b in zip(times["full"],
+                                                                        times["bare"],
+                                                                        strict=True)],
         "loop_alone_cycles_per_s": round(rate_loop),
         "us_per_cycle": {"full": round(1e6 / rate_full, 2),
                          "physics": round(1e6 / rate_bare, 2),
                          "execution_loop": round(1e6 / rate_loop, 2),
-                         "robot_rest": round(1e6 / rate_full - 1e6 / rate_bare - 1e6 / rate_loop,
-                                             2)},
+                         "robot_rest": round(robot_us, 2),
+                         "robot_rest_min": round(float(rest.min()), 2),
+                         "robot_rest_max": round(float(rest.max()), 2)},
         "arm_alone_cycles_per_s": round(rates["arm"]),
         # the full stack if contacts cost nothing: the ceiling of any collision model
-        "ceiling_full_cycles_per_s": round(1e6 / (1e6 / rates["arm"] + 1e6 / rate_loop + (
-            1e6 / rate_full - 1e6 / rate_bare - 1e6 / rate_loop))),
+        "ceiling_full_cycles_per_s": round(1e6 / (1e6 / rates["arm"] + 1e6 / rate_loop
+                                                  + robot_us)),
         "free_full_cycles_per_s": round(free["full"]),
         "free_bare_cycles_per_s": round(free["bare"]),
         "meets_rate": rate_full >= TARGET_RATE,
@@ -329,16 +370,17 @@ def main(argv: list[str] | None = None) -> dict:
                   f"(after the timing {s['force_after_N']:.1f} N), error: {s['error']}")
             print(f"  full stack (Execution.run):      {s['full_cycles_per_s']:9,} cycles/s  "
                   f"target >= {TARGET_RATE:,.0f}  {'ok' if s['meets_rate'] else 'MISSED'}")
-            print(f"  robot only (command + read):     {s['robot_cycles_per_s']:9,} cycles/s")
             print(f"  bare mj_step x {s['n_substeps']}:                {s['bare_cycles_per_s']:9,}"
                   f" cycles/s ({s['bare_mj_step_per_s']:,} mj_step/s)")
             print(f"  cost full / bare:                {s['ratio_full_over_bare']:9.2f}x        "
                   f"target <= {TARGET_RATIO:.0f}x    {'ok' if s['meets_ratio'] else 'MISSED'}")
-            print(f"  cost robot / bare:               {s['ratio_robot_over_bare']:9.2f}x")
+            print(f"  full / bare, run by run:         "
+                  f"{', '.join(f'{x:.2f}' for x in s['ratio_full_over_bare_by_run'])}")
             print(f"  execution loop alone (stand-in): {s['loop_alone_cycles_per_s']:9,} cycles/s")
             print(f"  us per cycle: {us['full']:.2f} = physics {us['physics']:.2f} + execution "
                   f"loop {us['execution_loop']:.2f} + robot (IK, impedance, FCI checks, sensor) "
-                  f"{us['robot_rest']:.2f}")
+                  f"{us['robot_rest']:.2f} (median of the runs; {us['robot_rest_min']:.2f} to "
+                  f"{us['robot_rest_max']:.2f})")
             print(f"  free space: full stack {s['free_full_cycles_per_s']:9,} cycles/s, bare "
                   f"{s['free_bare_cycles_per_s']:,} cycles/s")
         print_comparison(out["peg_collision_models"])

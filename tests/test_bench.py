@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 BENCH = Path(__file__).resolve().parent.parent / "bench"
@@ -44,8 +45,8 @@ def test_the_control_loop_bench_presses_every_scene_without_an_error():
     for s in out["scenes"]:
         assert s["error"] is None, (s["scene"], s["error"])
         assert s["contacts"] > 0 and s["force_N"] == pytest.approx(bench.PRESS_FORCE, rel=0.2)
-        assert min(s["full_cycles_per_s"], s["bare_cycles_per_s"],
-                   s["robot_cycles_per_s"]) > 0
+        assert min(s["full_cycles_per_s"], s["bare_cycles_per_s"]) > 0
+        assert np.isfinite(s["us_per_cycle"]["robot_rest"])
     models = out["peg_collision_models"]
     assert models["ceiling_full_cycles_per_s"] > 0
     assert any(s["n_substeps"] == peg_in_hole.N_SUBSTEPS for s in out["scenes"])
