@@ -45,8 +45,9 @@ What the real robot does with a ``CartesianPose`` command, and what this class d
 
 Timing: ``command()`` = libfranka's command path (one numba call), IK + torque (one numba call),
 the limit check (Python, optional), ``mj_step2`` (finishes the step begun at the end of the
-previous cycle), ``mj_step1`` (positions and velocities of the new state), measurement (one numba
-call). No Python objects are allocated per cycle; :meth:`read_state` returns the same
+previous cycle), ``mj_step`` for the other sub-steps, ``mj_step1`` (positions and velocities of
+the new state), measurement (one numba call). MuJoCo's sensors run in the last sub-step only, the
+one whose F/T reading is measured (``_substeps``). No Python objects are allocated per cycle; :meth:`read_state` returns the same
 :class:`RobotState` updated in place.
 """
 
@@ -73,6 +74,8 @@ __all__ = ["DEFAULT_KP", "LimitChecker", "SimulatedPanda"]
 
 DEFAULT_KP = np.array([3000.0, 3000.0, 3000.0, 2500.0, 2500.0, 2000.0, 2000.0])
 """Joint stiffness (Nm/rad): libfranka's example ``setJointImpedance`` values."""
+
+_NO_SENSORS = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 
 _ONE_DOF_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 
@@ -788,14 +791,36 @@ class SimulatedPanda(Robot):
             err = self._check(self._p_c, self._q_c, self.q_d, self._wrench)
             if err is not None:
                 self._stop(err)
-        m, d = self.model, self.data
-        mujoco.mj_step2(m, d)
-        for _ in range(self.n_substeps - 1):
-            mujoco.mj_step(m, d)
-        mujoco.mj_step1(m, d)
+        self._substeps()
+        mujoco.mj_step1(self.model, self.data)
         self._measure()
         self._k += 1
         self._state.time = self._k * DT
+
+    def _substeps(self) -> None:
+        """The cycle's sub-steps: ``mj_step2`` (finishing the step begun by the previous cycle's
+        ``mj_step1``), then ``mj_step`` for the rest (the caller runs ``mj_step1`` of the new
+        state).
+
+        Only the last sub-step's F/T reading is read (by :meth:`_measure`), and the model's
+        sensors feed nothing back into the dynamics, so the sensors (and the post-constraint
+        force pass they need, ``mj_rnePostConstraint``) are computed in the last sub-step only:
+        with ``mjDSBL_SENSOR`` set MuJoCo leaves ``sensordata`` as it is. The states are
+        bit-identical to computing them in every sub-step."""
+        m, d, n = self.model, self.data, self.n_substeps
+        if n == 1:
+            mujoco.mj_step2(m, d)
+        else:
+            opt = m.opt
+            flags = opt.disableflags
+            opt.disableflags = flags | _NO_SENSORS
+            try:
+                mujoco.mj_step2(m, d)
+                if n > 2:
+                    mujoco.mj_step(m, d, n - 2)
+            finally:
+                opt.disableflags = flags
+            mujoco.mj_step(m, d)
 
     def _measure(self) -> None:
         if self._noise_i + self._noise_rows > len(self._noise):
@@ -841,14 +866,11 @@ class SimulatedPanda(Robot):
         mom = rot @ w[3:] + np.cross(pt - self._xipos7, f)  # moment about link 7's centre of mass
         self._xfrc7[:3] = f
         self._xfrc7[3:] = mom
-        m, d = self.model, self.data
         _pre(self._b, self._c, self._qpos, self._qvel, self._mpos, self._mvel, self._bias,
              self._ctrl, 3)
-        mujoco.mj_step2(m, d)
-        for _ in range(self.n_substeps - 1):
-            mujoco.mj_step(m, d)
+        self._substeps()
         self._xfrc7[:] = 0.0
-        mujoco.mj_step1(m, d)
+        mujoco.mj_step1(self.model, self.data)
         self._measure()
         self._path.reset(self._state.p, self._state.q)
         self._k += 1
