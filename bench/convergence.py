@@ -25,45 +25,6 @@ from contact_skills import convergence as C
 from contact_skills.robot.physics import Physics
 
 
-def unprobed_speed(out: Path, settings: list[Physics], teacher: int) -> dict[str, float]:
-    """Simulated seconds per CPU second of two plain trials per setting (module docstring)."""
-    from contact_skills.runtime import FixedStiffness, get_task
-    from contact_skills.runtime.trials import run_trial
-    from contact_skills.tasks import adhesive_strip as A
-    from contact_skills.tasks import peg_in_hole as P
-
-    dmps = {P.NAME: C._dmp_file(out, P.NAME, teacher, 100),
-            A.NAME: C._dmp_file(out, A.NAME, teacher, 500)}
-    speed = {}
-    for s in settings:
-        sim = cpu = 0.0
-        for task, path in dmps.items():
-            r = run_trial(get_task(task), C._load_dmp(path), FixedStiffness(A.MIDDLE), seed=0,
-                          trial=0, physics=s)
-            sim += len(r.record) * 1e-3
-            cpu += r.cpu_seconds
-        speed[s.label] = sim / cpu
-    return speed
-
-
-def report(result: dict, speed: dict[str, float]) -> str:
-    lines = [
-        ("| setting | trials | success agrees | ending agrees | force RMS diff median / p90 (N) "
-         "| peak force diff (median) | penetration median / max (mm) | robot errors (ref) "
-         "| success rate | x real time (plain trial) | converged |"),
-        "|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for s in result["summary"]:
-        lines.append(
-            f"| {s['setting']} | {s['trials']} | {100 * s['success_agreement']:.1f} % "
-            f"| {100 * s['ending_agreement']:.1f} % | {s['rms_force_median']:.3f} / "
-            f"{s['rms_force_p90']:.3f} | {100 * s['peak_force_rel_median']:.1f} % "
-            f"| {1e3 * s['penetration_median']:.3f} / {1e3 * s['penetration_max']:.3f} "
-            f"| {s['errors']} ({s['reference_errors']}) | {100 * s['success_rate']:.0f} % "
-            f"| {speed.get(s['setting'], float('nan')):.1f} | {'yes' if s['converged'] else 'no'} |")
-    return "\n".join(lines)
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("convergence"))
@@ -83,23 +44,12 @@ def main() -> int:
 
     result = C.run_study(args.out, trials=args.trials, teachers=teachers,
                          policy_steps=args.policy_steps, workers=args.workers, progress=progress)
-    speed = unprobed_speed(args.out, list(C.SETTINGS), teachers[0])
-    table = report(result, speed)
-    default = Physics().label
-    head = (f"Reference: {C.REFERENCE.label}. Tolerance: success and ending agree in >= "
-            f"{100 * C.OUTCOME_AGREEMENT:g} % of trials, median force RMS difference <= "
-            f"{C.FORCE_TOLERANCE:.3f} N. Choice (cheapest converged): {result['choice']}; the "
-            f"tasks' default: {default}.")
-    (args.out / "report.md").write_text(head + "\n\n" + table + "\n")
-    (args.out / "results.json").write_text(json.dumps({**result, "speed": speed}, indent=1))
-    if args.json:
-        print(json.dumps({"summary": result["summary"], "choice": result["choice"],
-                          "speed": speed}))
-    else:
-        print(head)
-        print(table)
+    speed = C.unprobed_speed(args.out, C.SETTINGS, teachers[0])
+    text = C.write_report(args.out, result, speed)
+    print(json.dumps({"summary": result["summary"], "choice": result["choice"], "speed": speed})
+          if args.json else text)
     converged = {s["setting"] for s in result["summary"] if s["converged"]}
-    return 0 if default in converged else 1
+    return 0 if Physics().label in converged else 1
 
 
 if __name__ == "__main__":

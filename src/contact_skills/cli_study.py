@@ -15,7 +15,7 @@ __all__ = ["study_app"]
 
 study_app = typer.Typer(name="study", no_args_is_help=True, rich_markup_mode="markdown",
                         help="Studies beyond reproduce, each regenerating one results document "
-                             "from the store (task-fidelity).")
+                             "from the store (task-fidelity, convergence).")
 
 
 @study_app.command("task-fidelity")
@@ -53,3 +53,39 @@ def task_fidelity(
                      progress=_StageBars(progress, quiet=as_json))
     _emit(as_json, {"report": str(report), "db": str(db), "seconds": time.perf_counter() - t0},
           lambda c: c.print(f"report: {report}", markup=False, highlight=False))
+
+
+@study_app.command("convergence")
+def convergence(
+    trials: Annotated[int, typer.Option(
+        "--trials", min=1, help="Trials per condition and demonstration.")] = 5,
+    demos: Annotated[str, typer.Option(
+        "--demos", help="Teacher seeds of the demonstrations, e.g. '0,1,2'.")] = "0,1,2",
+    policy_steps: Annotated[int, typer.Option(
+        "--policy-steps", min=0, help="SAC steps of the strip policy the study trains (0: no "
+        "policy).")] = 5_000,
+    out: Annotated[Path, typer.Option("--out", help="Directory of report.md, results.json and "
+                                      "the trials (OUT/trials.jsonl, resumed from).")
+                   ] = Path("study-convergence"),
+    workers: Annotated[int, typer.Option("--workers", min=1, help="Worker processes.")] = 2,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")
+                       ] = False,
+) -> None:
+    """The timestep convergence study (issue 26): the same trials at several MuJoCo settings
+    (sub-steps, integrator, solver) against the finest, outcome by outcome and force by force;
+    writes OUT/report.md with the cheapest setting inside the declared tolerance. An
+    interrupted run resumes from OUT/trials.jsonl."""
+    from contact_skills import convergence as C
+    from contact_skills.cli import _ctrl_c, _emit, _parse_seeds, _progress, _StageBars
+
+    seeds = tuple(_parse_seeds(demos, "'--demos'"))
+    t0 = time.perf_counter()
+    kept = f"every finished trial is kept in {out / 'trials.jsonl'}; the same command resumes"
+    with _ctrl_c(kept), _progress(as_json) as progress:
+        result = C.run_study(out, trials=trials, teachers=seeds, policy_steps=policy_steps,
+                             workers=workers, progress=_StageBars(progress, quiet=as_json))
+    C.write_report(out, result, C.unprobed_speed(out, C.SETTINGS, seeds[0]))
+    _emit(as_json, {"report": str(out / "report.md"), "choice": result["choice"],
+                    "seconds": time.perf_counter() - t0},
+          lambda c: c.print(f"report: {out / 'report.md'} (choice: {result['choice']})",
+                            markup=False, highlight=False))

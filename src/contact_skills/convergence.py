@@ -42,7 +42,7 @@ import numpy as np
 from contact_skills.robot.physics import Physics
 
 __all__ = ["FORCE_TOLERANCE", "OUTCOME_AGREEMENT", "REFERENCE", "SETTINGS", "Job", "choose",
-           "run_study", "summarise"]
+           "run_study", "summarise", "table", "unprobed_speed", "write_report"]
 
 REFERENCE = Physics(8)
 """The finest setting, the reference of every comparison."""
@@ -327,3 +327,56 @@ def run_study(out_dir: str | Path, *, trials: int = 5, teachers: Iterable[int] =
             "settings": [asdict(s) | {"label": s.label} for s in settings],
             "trials": trials, "teachers": teachers, "policy_steps": policy_steps,
             "seconds": time.perf_counter() - t0}
+
+
+def unprobed_speed(out: Path, settings: Iterable[Physics], teacher: int) -> dict[str, float]:
+    """Simulated seconds per CPU second of two trials per setting without the probe: the peg and
+    the strip at the middle stiffness, the ``teacher``'s DMPs, trial 0, in this process."""
+    from contact_skills.runtime import FixedStiffness, get_task
+    from contact_skills.runtime.trials import run_trial
+    from contact_skills.tasks import adhesive_strip as A
+    from contact_skills.tasks import peg_in_hole as P
+
+    dmps = {P.NAME: _dmp_file(out, P.NAME, teacher, 100),
+            A.NAME: _dmp_file(out, A.NAME, teacher, 500)}
+    speed = {}
+    for s in settings:
+        sim = cpu = 0.0
+        for task, path in dmps.items():
+            r = run_trial(get_task(task), _load_dmp(path), FixedStiffness(A.MIDDLE), seed=0,
+                          trial=0, physics=s)
+            sim += len(r.record) * 1e-3
+            cpu += r.cpu_seconds
+        speed[s.label] = sim / cpu
+    return speed
+
+
+def table(result: dict[str, Any], speed: dict[str, float]) -> str:
+    """The study's table in Markdown: one row per setting (:func:`summarise`), with the
+    real-time factor of its plain trials (:func:`unprobed_speed`)."""
+    lines = [
+        ("| setting | trials | success agrees | ending agrees | force RMS diff median / p90 (N) "
+         "| peak force diff (median) | penetration median / max (mm) | robot errors (ref) "
+         "| success rate | x real time (plain trial) | converged |"),
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for s in result["summary"]:
+        lines.append(
+            f"| {s['setting']} | {s['trials']} | {100 * s['success_agreement']:.1f} % "
+            f"| {100 * s['ending_agreement']:.1f} % | {s['rms_force_median']:.3f} / "
+            f"{s['rms_force_p90']:.3f} | {100 * s['peak_force_rel_median']:.1f} % "
+            f"| {1e3 * s['penetration_median']:.3f} / {1e3 * s['penetration_max']:.3f} "
+            f"| {s['errors']} ({s['reference_errors']}) | {100 * s['success_rate']:.0f} % "
+            f"| {speed.get(s['setting'], float('nan')):.1f} | {'yes' if s['converged'] else 'no'} |")
+    return "\n".join(lines)
+
+def write_report(out: Path, result: dict[str, Any], speed: dict[str, float]) -> str:
+    """Write ``out/report.md`` and ``out/results.json``; returns the report's text."""
+    head = (f"Reference: {REFERENCE.label}. Tolerance: success and ending agree in >= "
+            f"{100 * OUTCOME_AGREEMENT:g} % of trials, median force RMS difference <= "
+            f"{FORCE_TOLERANCE:.3f} N. Choice (cheapest converged): {result['choice']}; the "
+            f"tasks' default: {Physics().label}.")
+    text = head + "\n\n" + table(result, speed) + "\n"
+    (out / "report.md").write_text(text)
+    (out / "results.json").write_text(json.dumps({**result, "speed": speed}, indent=1))
+    return text
