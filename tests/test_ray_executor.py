@@ -1,4 +1,5 @@
-"""The Ray executor on a real two-node Ray cluster on this machine (no mocks).
+"""The Ray executor on a real two-node Ray cluster on this machine (no mocks), and reproduce's
+SAC trainings as its tasks.
 
 The module's fixtures start a head (``ray start --head``) and a second node (``ray start
 --address``) on the loopback interface (:data:`HOST`), 1 CPU each, with free ports and a
@@ -35,6 +36,7 @@ import pytest
 import contact_skills
 from contact_skills.demonstration import Demonstration
 from contact_skills.dmp import ContactDMP
+from contact_skills.experiments import Settings
 from contact_skills.robot.mujoco_panda import SimulatedPanda
 from contact_skills.runtime import EpisodeRecord, FixedStiffness, TrialResult, run_trials
 from contact_skills.runtime.executor import ProcessExecutor, make_executor
@@ -411,3 +413,126 @@ def test_train_seeds_run_as_ray_tasks_and_register_in_the_store(cluster, tmp_pat
             assert stored[r.run_id]["config"]["seed"] == seed
             assert stored[r.run_id]["status"] == "finished"
             assert store.latest_checkpoint(r.run_id)["step"] == 30
+
+
+# --- reproduce's SAC trainings as Ray tasks --------------------------------------------------------
+
+SAC = Settings.quick_mode(demo_seeds=(0,), sac_steps=150, sac_seeds=(1, 11))
+"""Two strip trainings of 150 steps (one episode, 50 learning steps), seeds 1 and 11; seed 1's
+is resumed from its checkpoint of step 100 (:func:`stopped_run`)."""
+SAC_LABEL = "in the background: SAC training on adhesive-strip, seed {} (env steps)"
+
+
+def _stored_runs(db):
+    """Per training seed: the run's status, learning curve, and each checkpoint's step and
+    policy parameters (the bytes of every tensor)."""
+    import io
+    import zipfile
+
+    import torch
+
+    from contact_skills.store import Store
+
+    out = {}
+    with Store(db) as store:
+        for run in store.list_training_runs():
+            weights = []
+            for c in store.list_checkpoints(run["id"]):
+                with zipfile.ZipFile(c["path"]) as z:
+                    state = torch.load(io.BytesIO(z.read("policy.pth")), weights_only=True)
+                weights.append((c["step"], {k: v.numpy().tobytes() for k, v in state.items()}))
+            out[run["config"]["seed"]] = (run["status"], store.learning_curve(run["id"]),
+                                          weights)
+    return out
+
+
+@pytest.fixture(scope="module")
+def stopped_run(nodes, tmp_path_factory):
+    """``(store, DMPs as the DMP stage gives them, run directory)``: the strip's DMP and seed 1's
+    run stopped at its checkpoint of step 100, trained here without an environment process (no
+    fork of this process, which Ray's threads run in)."""
+    from contact_skills.experiments import STRIP, _demonstrations, _dmp, _quiet, _sac_dmp
+    from contact_skills.rl.train import train
+    from contact_skills.store import Store
+
+    settings, root = SAC, tmp_path_factory.mktemp("trainings")
+    db = root / "stopped.db"
+    with Store(db) as store:
+        [demo_id] = _demonstrations(store, [(STRIP, 0, None)], 1, _quiet)
+        dmp_id, _ = _dmp(store, demo_id, settings.strip_basis, _quiet)
+        dmps = {STRIP: {"dmps": {str(settings.strip_basis): {"dmp_id": dmp_id}}}}
+
+        def stop(info):
+            if "checkpoint" in info:
+                raise KeyboardInterrupt
+
+        with pytest.raises(KeyboardInterrupt):
+            train(STRIP, _sac_dmp(dmps, settings, STRIP), steps=settings.sac_steps, seed=1,
+                  run_dir=root / "seed1", store=store, checkpoint_every=100, progress=stop,
+                  env_kwargs={"wrench_cutoff": settings.wrench_cutoff}, subprocess=False,
+                  threads=1)
+        [run] = store.list_training_runs()
+        assert run["status"] == "interrupted" and store.latest_checkpoint(run["id"])["step"] == 100
+    shutil.copytree(root / "seed1", root / "seed1-stopped")
+    return db, dmps, root / "seed1"
+
+
+def test_reproduce_s_trainings_on_the_cluster_store_the_process_path_s_bit_for_bit(
+        cluster, stopped_run, tmp_path):
+    """The trainings as Ray tasks (:class:`BackgroundTraining` with the cluster's executor),
+    from the same store: the learning curves and every checkpoint's policy of the process path
+    (the background process), for a run resumed from a checkpoint and a new one. Left once the
+    first has finished, the block cancels the second's task and keeps the first, which the next
+    run reuses."""
+    from dataclasses import replace
+
+    import torch  # noqa: F401  (loaded: the process path's process comes from the forkserver)
+
+    from contact_skills.experiments import BackgroundTraining
+
+    _, executor = cluster
+    stopped, dmps, run_dir = stopped_run
+    settings = SAC
+    expected_db = tmp_path / "processes.db"
+    shutil.copyfile(stopped, expected_db)
+    with BackgroundTraining(expected_db, dmps, settings, tmp_path / "runs-p") as training:
+        training.wait()
+    expected = _stored_runs(expected_db)
+    shutil.rmtree(run_dir)  # as it was stopped again: the resumed run trains into it
+    shutil.copytree(run_dir.with_name("seed1-stopped"), run_dir)
+
+    db = tmp_path / "ray.db"
+    shutil.copyfile(stopped, db)
+    seen = []
+    with BackgroundTraining(db, dmps, settings, tmp_path / "runs",
+                            lambda *call: seen.append(call), executor=executor):
+        deadline = time.monotonic() + 120
+        while (SAC_LABEL.format(1), 150, 150) not in seen:
+            assert time.monotonic() < deadline, seen
+            time.sleep(0.2)
+        t0 = time.monotonic()
+    assert time.monotonic() - t0 < 15  # seed 11's task cancelled, not waited for
+    assert (SAC_LABEL.format(11), 150, 150) not in seen
+    partial = _stored_runs(db)
+    assert set(partial) == {1} and partial[1][0] == "finished"
+
+    with BackgroundTraining(db, dmps, replace(settings, concurrent_trainings=2),
+                            tmp_path / "runs", executor=executor) as training:
+        training.wait()
+    assert len(training.reused) == 1 and training.reused[0] > 0 and len(training.hosts) == 1
+    on_ray = _stored_runs(db)
+    assert set(on_ray) == set(expected) == {1, 11}
+    for seed in (1, 11):
+        (status, curve, weights), (status_p, curve_p, weights_p) = on_ray[seed], expected[seed]
+        assert status == status_p == "finished" and len(curve["ret"]) >= 1
+        for key in curve:
+            assert np.array_equal(curve[key], curve_p[key]), (seed, key)
+        assert [s for s, _ in weights] == [s for s, _ in weights_p] == (
+            [100, 150] if seed == 1 else [150])
+        assert weights == weights_p, seed
+    assert expected[1][2][0] != expected[1][2][1]  # the resumed run learned after step 100
+
+    with BackgroundTraining(db, dmps, settings, tmp_path / "runs",
+                            executor=executor) as training:  # nothing left to train
+        training.wait()
+    assert len(training.reused) == 2 and training.hosts == []

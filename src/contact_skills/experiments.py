@@ -40,8 +40,9 @@ small conditions (the sensitivity sweep's one-trial cells, the baseline searches
 keeps every worker busy. :func:`reproduce` meters the executor, so that each stage's
 CPU-seconds (here and in the workers) are reported beside its wall time, with the time predicted
 on ``N`` cores. It starts stage 4's trainings in a process of their own once the DMPs exist
-(:class:`BackgroundTraining`), runs the stages that do not need them (2, 3, the baselines, 6, 7)
-beside them, and the SAC stage and the offset sweep last.
+(:class:`BackgroundTraining`; with a Ray executor, as Ray tasks on the cluster), runs the stages
+that do not need them (2, 3, the baselines, 6, 7) beside them, and the SAC stage and the offset
+sweep last.
 """
 
 from __future__ import annotations
@@ -177,7 +178,9 @@ class Settings:
         A training is one serial learner beside its environment's process, about one core, so
         1 (one after the other) leaves the other cores to the trial stages that run beside it
         on a small machine; on a machine with cores to spare, more shorten full mode, whose 30
-        trainings otherwise run in series. The results are the same: a training draws only
+        trainings otherwise run in series. With a Ray executor it is the number of trainings
+        in flight on the cluster, each a task of :data:`TRAINING_CPUS` CPUs: as many as the
+        cluster should give to trainings. The results are the same: a training draws only
         its own seeds.
     """
 
@@ -816,38 +819,184 @@ def _sac_run(store: Store, dmps: dict[str, Any], settings: Settings, task: str, 
             "train_seed": seed, "train_demo_seed": _seeds(dmps, task)[0]}
 
 
-def _trained_run(store: Store, dmps: dict[str, Any], settings: Settings, task: str, seed: int,
-                 run_root: Path, *, variant: SacVariant = PAPER_SAC_VARIANT,
-                 progress: Progress = _quiet) -> int:
-    """The id of the finished training run of ``task``, ``seed`` and ``variant``: the store's,
-    resumed to its end if it was interrupted, or trained now."""
-    from contact_skills.rl.train import train
+@dataclass(frozen=True)
+class _Plan:
+    """A training :func:`_trained_run` has to run: its progress label and step total, the
+    stored run it resumes (``None``: a new one), its run directory, its store DMP id and, for a
+    new run, :func:`~contact_skills.rl.train.train`'s settings; ``start``: the step it starts
+    at."""
 
+    label: str
+    total: int
+    run: dict[str, Any] | None
+    run_dir: Path
+    dmp_id: int
+    kwargs: dict[str, Any]
+    start: int
+
+
+def _plan(store: Store, dmps: dict[str, Any], settings: Settings, task: str, seed: int,
+          run_root: Path, variant: SacVariant = PAPER_SAC_VARIANT) -> int | _Plan:
+    """The id of the store's finished run of ``task``, ``seed`` and ``variant``, or the
+    :class:`_Plan` of the training that finishes it (a resume) or trains it (a new run)."""
     dmp_id = _sac_dmp(dmps, settings, task)
     run = _find_run(store, task, dmp_id, settings, seed, variant)
-    label = f"{variant.method} training on {task}, seed {seed} (env steps)"
     total = settings.sac_steps
-
-    def on_train(info: dict[str, Any]) -> None:
-        progress(label, min(int(info.get("step", 0)), total), total)
-
     checkpoint = None if run is None else store.latest_checkpoint(run["id"])
     if not (checkpoint is None or checkpoint["step"] < total or run["status"] != "finished"):
         return run["id"]
-    progress(label, 0 if checkpoint is None else checkpoint["step"], total)
     if run is None:
         tag = "".join(f"-{c}" for c in variant.method.lower().replace(",", "").split()[1:])
         short = "strip" if task == STRIP else "peg"
         run_dir = run_root.resolve() / f"sac-{short}-dmp{dmp_id}-seed{seed}-{total}steps{tag}"
-        info = train(task, dmp_id, steps=total, seed=seed, run_dir=run_dir,
-                     store=store, checkpoint_every=settings.checkpoint_every,
-                     env_kwargs={"wrench_cutoff": settings.wrench_cutoff,
-                                 **variant.env_kwargs()},
-                     progress=on_train)
     else:
-        info = train(store=store, run_id=run["id"], progress=on_train)
-    progress(label, total, total)
+        run_dir = Path(run["config"]["run_dir"])
+    kwargs = {"task": task, "steps": total, "seed": seed,
+              "checkpoint_every": settings.checkpoint_every,
+              "env_kwargs": {"wrench_cutoff": settings.wrench_cutoff, **variant.env_kwargs()}}
+    return _Plan(label=f"{variant.method} training on {task}, seed {seed} (env steps)",
+                 total=total, run=run, run_dir=run_dir, dmp_id=dmp_id, kwargs=kwargs,
+                 start=0 if checkpoint is None else int(checkpoint["step"]))
+
+
+def _trained_run(store: Store, dmps: dict[str, Any], settings: Settings, task: str, seed: int,
+                 run_root: Path, *, variant: SacVariant = PAPER_SAC_VARIANT,
+                 progress: Progress = _quiet) -> int:
+    """The id of the finished training run of ``task``, ``seed`` and ``variant``: the store's,
+    resumed to its end if it was interrupted, or trained now (in this process)."""
+    from contact_skills.rl.train import train
+
+    plan = _plan(store, dmps, settings, task, seed, run_root, variant)
+    if isinstance(plan, int):
+        return plan
+
+    def on_train(info: dict[str, Any]) -> None:
+        progress(plan.label, min(int(info.get("step", 0)), plan.total), plan.total)
+
+    progress(plan.label, plan.start, plan.total)
+    if plan.run is None:
+        info = train(dmp=plan.dmp_id, run_dir=plan.run_dir, store=store, progress=on_train,
+                     **plan.kwargs)
+    else:
+        info = train(store=store, run_id=plan.run["id"], progress=on_train)
+    progress(plan.label, plan.total, plan.total)
     return info.run_id
+
+
+TRAINING_CPUS = 1
+"""CPUs a SAC training reserves as a Ray task: its learner and its environment's process take
+turns more than they overlap, about one core in all (:attr:`Settings.concurrent_trainings`; a
+300-step strip training on this loaded 2-core machine took 17.6 CPU-seconds in 19.7 s, its
+start-up included). Ray reserves, it does not confine: a training that used more would only
+share its node's cores with the task beside it."""
+
+
+@dataclass(frozen=True)
+class _RayTraining:
+    """One training as a Ray task (:func:`_train_on_node`): ``files``, the run directory it
+    resumes (relative path to contents: its config, DMP and last complete checkpoint), or none
+    and ``kwargs``, :func:`~contact_skills.rl.train.train`'s settings of a new run with its DMP
+    as an object (the node has no store)."""
+
+    index: int
+    files: dict[str, bytes]
+    kwargs: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class _RayTrained:
+    """What :func:`_train_on_node` hands back: the files the training wrote or changed, its
+    CPU-seconds (learner and environment processes) and the host it ran on."""
+
+    index: int
+    files: dict[str, bytes]
+    cpu_seconds: float
+    host: str
+
+
+def _train_on_node(job: _RayTraining) -> _RayTrained:
+    """A Ray task's body: the training in a temporary directory of the node that runs it,
+    without a store (module docstring of :class:`BackgroundTraining`), its files returned."""
+    import socket
+    import tempfile
+
+    from contact_skills.rl.train import train
+    from contact_skills.runtime.executor import process_tree_cpu_seconds
+
+    cpu = process_tree_cpu_seconds()
+    with tempfile.TemporaryDirectory(prefix="contact-skills-sac-") as tmp:
+        run_dir = Path(tmp) / "run"
+        for name, data in job.files.items():
+            (run_dir / name).parent.mkdir(parents=True, exist_ok=True)
+            (run_dir / name).write_bytes(data)
+        train(run_dir=run_dir, **({} if job.files else job.kwargs))
+        out = {}
+        for path in sorted(run_dir.rglob("*")):
+            name = path.relative_to(run_dir).as_posix()
+            if path.is_file() and (data := path.read_bytes()) != job.files.get(name):
+                out[name] = data
+    return _RayTrained(job.index, out, process_tree_cpu_seconds() - cpu, socket.gethostname())
+
+
+def _ray_job(store: Store, plan: _Plan, index: int) -> _RayTraining:
+    """The Ray task of ``plan``: a new run's settings, or the files of the run it resumes."""
+    if plan.run is None:
+        return _RayTraining(index, {}, {**plan.kwargs, "dmp": store.get_dmp(plan.dmp_id)})
+    names = ["config.json", "dmp.npz"]
+    latest = store.latest_checkpoint(plan.run["id"])
+    if latest is not None:
+        manifest = Path(latest["path"]).with_suffix(".json")
+        kept = json.loads(manifest.read_text())
+        names += [f"checkpoints/{n}" for n in (manifest.name, kept["model"],
+                                               kept["replay_buffer"])]
+    return _RayTraining(index, {n: (plan.run_dir / n).read_bytes() for n in names}, {})
+
+
+def _store_ray_training(store: Store, plan: _Plan, done: _RayTrained) -> int:
+    """Keep a training a Ray task finished as :func:`~contact_skills.rl.train.train` keeps one
+    with a store: its files in its run directory, then in one transaction the run (a new one
+    registered), every new checkpoint with its learning-curve rows, its step count, status
+    ``finished`` and CPU-seconds; the run's ``config.json`` last (a new run's names its id).
+    Returns the run's id."""
+    from contact_skills.persistence import atomic_write, write_text
+
+    def put(name: str, data: bytes) -> None:
+        atomic_write(plan.run_dir / name, lambda p: p.write_bytes(data))
+
+    for name, data in done.files.items():
+        if name != "config.json":
+            put(name, data)
+    manifests = sorted((m["step"], m) for name, data in done.files.items()
+                       if name.startswith("checkpoints/model_") and name.endswith(".json")
+                       for m in [json.loads(data)])
+    with store.transaction():
+        if plan.run is None:
+            config = {**json.loads(done.files["config.json"]), "run_dir": str(plan.run_dir),
+                      "dmp_id": plan.dmp_id}
+            run_id = store.add_training_run(task=config["task"], dmp_id=plan.dmp_id,
+                                            config=config)
+            config["run_id"] = run_id
+            store.update_training_run(run_id, config=config)
+            last = 0
+        else:
+            config, run_id = None, plan.run["id"]
+            latest = store.latest_checkpoint(run_id)
+            last = 0 if latest is None else int(latest["step"])
+        for step, manifest in manifests:
+            store.add_learning_curve_rows(run_id, [r for r in manifest["curve"]
+                                                   if r["step"] > last])
+            store.add_checkpoint(run_id, step, plan.run_dir / "checkpoints" / manifest["model"])
+            last = step
+        store.update_training_run(run_id, status="finished", steps=last)
+        store.add_training_cpu(run_id, done.cpu_seconds)
+    if config is not None:
+        write_text(plan.run_dir / "config.json", json.dumps(config, indent=1))
+    if manifests:  # the last checkpoint's replay buffer is the one a run keeps
+        keep = manifests[-1][1]["replay_buffer"]
+        for old in (plan.run_dir / "checkpoints").glob("replay_*.pkl"):
+            if old.name != keep:
+                old.unlink()
+    return run_id
 
 
 def _sac_trainings(settings: Settings) -> list[tuple[str, int, SacVariant]]:
@@ -952,32 +1101,47 @@ class BackgroundTraining:
     run at once, each in a process of its own. Results are those of the serial order: a
     training draws only its own seeds.
 
+    On Ray (``executor`` a :class:`~contact_skills.runtime.ray_executor.RayExecutor`) every
+    training is a Ray task instead (:data:`TRAINING_CPUS` CPUs, ``concurrent_trainings`` in
+    flight), placed by the cluster's scheduler on any node, driven by a thread of this process.
+    A task trains in a temporary directory of its node without a store and returns the files it
+    wrote; this process, which alone opens the store, writes them into the run's directory and
+    the run, its checkpoints and learning curve into the store as a training with a store would
+    (:func:`_store_ray_training`): so the nodes need no shared file system for the store (SQLite
+    must not be shared over a network file system), and the learning curves and checkpoints are
+    the process path's, bit for bit. A resumed run's config, DMP and last checkpoint travel to
+    its task. A training's progress shows at its start and its end only.
+
     A thread of this process relays the trainings' progress to ``progress`` (their labels
     prefixed with :data:`BACKGROUND`) while the other stages run, so it must be thread-safe.
 
     Use as a context manager around those stages, and :meth:`wait` before :func:`stage_sac`.
     Leaving the block early (an error, Ctrl-C) stops the process; an interrupted training
-    resumes from its last checkpoint on the next run.
+    resumes from its last checkpoint on the next run. On Ray, leaving it cancels the tasks in
+    flight, whose work since their start (or resumed checkpoint) is lost; every training that
+    had finished is in the store already and is reused.
     """
 
     def __init__(self, db: str | Path, dmps: dict[str, Any], settings: Settings,
-                 run_root: Path, progress: Progress = _quiet) -> None:
-        import multiprocessing
+                 run_root: Path, progress: Progress = _quiet,
+                 executor: Executor | None = None) -> None:
         import threading
 
-        from contact_skills.runtime.executor import ProcessExecutor
+        from contact_skills.runtime.ray_executor import RayExecutor
 
-        ctx = multiprocessing.get_context(ProcessExecutor.start_method())
-        receiver, sender = ctx.Pipe(duplex=False)
-        # not a daemon: a training runs its environment in a subprocess of its own
-        self._process = ctx.Process(target=_train_all, name="sac-training",
-                                    args=(str(db), dmps, settings, str(run_root), sender))
+        while isinstance(executor, MeteredExecutor):
+            executor = executor.inner
         self._t0 = time.perf_counter()
-        self._process.start()
-        sender.close()
         self._outcome: tuple[str, Any] = ("error", "no outcome")
-        self._relay = threading.Thread(target=self._relay_progress, args=(receiver, progress),
-                                       name="sac-training-progress", daemon=True)
+        self._process: Any = None
+        self._stop = threading.Event()
+        if isinstance(executor, RayExecutor):
+            executor.cpus()  # connect here, not in two threads at once
+            self._relay = threading.Thread(
+                target=self._train_on_ray, name="sac-training-on-ray", daemon=True,
+                args=(executor, str(db), dmps, settings, Path(run_root), progress))
+        else:
+            self._relay = self._start_process(db, dmps, settings, run_root, progress)
         self._relay.start()
         self.wall_seconds = float("nan")
         """Wall seconds from the start to the end of the trainings (after :meth:`wait`)."""
@@ -989,6 +1153,26 @@ class BackgroundTraining:
         (``None``: not stored), after :meth:`wait`."""
         self.chains = max(1, min(settings.concurrent_trainings, len(_sac_trainings(settings))))
         """Trainings that run at once: ``concurrent_trainings``, at most their number."""
+        self.hosts: list[str] = []
+        """On Ray: the host each training that ran now ran on, as they finished."""
+
+    def _start_process(self, db: str | Path, dmps: dict[str, Any], settings: Settings,
+                       run_root: Path, progress: Progress) -> Any:
+        """Start :func:`_train_all`'s process; returns the (unstarted) thread that relays it."""
+        import multiprocessing
+        import threading
+
+        from contact_skills.runtime.executor import ProcessExecutor
+
+        ctx = multiprocessing.get_context(ProcessExecutor.start_method())
+        receiver, sender = ctx.Pipe(duplex=False)
+        # not a daemon: a training runs its environment in a subprocess of its own
+        self._process = ctx.Process(target=_train_all, name="sac-training",
+                                    args=(str(db), dmps, settings, str(run_root), sender))
+        self._process.start()
+        sender.close()
+        return threading.Thread(target=self._relay_progress, args=(receiver, progress),
+                                name="sac-training-progress", daemon=True)
 
     def _relay_progress(self, receiver: Any, progress: Progress) -> None:
         """Pass the process's progress on until its outcome (or its end) arrives."""
@@ -1005,6 +1189,40 @@ class BackgroundTraining:
             label, done, total = value
             progress(BACKGROUND + label, done, total)
 
+    def _train_on_ray(self, executor: Any, db: str, dmps: dict[str, Any], settings: Settings,
+                      run_root: Path, progress: Progress) -> None:
+        """The thread of the Ray trainings (class docstring): each training of
+        :func:`_sac_trainings` the store has not finished becomes a task, each task's result
+        is stored as it arrives; the outcome as :func:`_train_all` sends it."""
+        import traceback
+
+        try:
+            cpu, reused = 0.0, []
+            with Store(db) as store:
+                plans, jobs = [], []
+                for task, seed, variant in _sac_trainings(settings):
+                    run = _find_run(store, task, _sac_dmp(dmps, settings, task), settings, seed,
+                                    variant)
+                    if run is not None:
+                        reused.append(run["cpu_seconds"])
+                    plan = _plan(store, dmps, settings, task, seed, run_root, variant)
+                    if isinstance(plan, _Plan):
+                        progress(BACKGROUND + plan.label, plan.start, plan.total)
+                        jobs.append(_ray_job(store, plan, len(plans)))
+                        plans.append(plan)
+                for done in executor.imap_unordered(
+                        _train_on_node, jobs, cpus=TRAINING_CPUS,
+                        window=settings.concurrent_trainings, stop=self._stop):
+                    plan = plans[done.index]
+                    _store_ray_training(store, plan, done)
+                    cpu += done.cpu_seconds
+                    self.hosts.append(done.host)
+                    progress(BACKGROUND + plan.label, plan.total, plan.total)
+            self._outcome = (("error", "interrupted") if self._stop.is_set()
+                             else ("ok", (cpu, reused)))
+        except BaseException:  # noqa: BLE001 (the outcome carries it to wait)
+            self._outcome = ("error", traceback.format_exc())
+
     def wait(self) -> None:
         """Block until every training has finished.
 
@@ -1014,7 +1232,8 @@ class BackgroundTraining:
             If a training failed, with its traceback.
         """
         self._relay.join()
-        self._process.join()
+        if self._process is not None:
+            self._process.join()
         self.wall_seconds = time.perf_counter() - self._t0
         status, value = self._outcome
         if status != "ok":
@@ -1022,8 +1241,12 @@ class BackgroundTraining:
         self.cpu_seconds, self.reused = float(value[0]), list(value[1])
 
     def close(self) -> None:
-        """Stop the process if it still runs."""
-        if self._process.is_alive():
+        """Stop the process if it still runs; on Ray, cancel the tasks in flight, after the
+        thread has stored a result it was storing."""
+        if self._process is None:
+            self._stop.set()
+            self._relay.join(60)
+        elif self._process.is_alive():
             self._process.terminate()
             self._process.join(10)
 
@@ -1314,8 +1537,9 @@ def reproduce(db: str | Path, out_dir: str | Path, quick: bool = False, workers:
     settings
         Explicit settings (e.g. a tiny budget for tests).
     executor
-        Where the trials run (e.g. a :class:`~contact_skills.runtime.ray_executor.RayExecutor`);
-        default: ``workers`` processes. The caller closes it.
+        Where the trials run (e.g. a :class:`~contact_skills.runtime.ray_executor.RayExecutor`,
+        which runs the SAC trainings too: :class:`BackgroundTraining`); default: ``workers``
+        processes. The caller closes it.
 
     Returns
     -------
@@ -1353,7 +1577,8 @@ def reproduce(db: str | Path, out_dir: str | Path, quick: bool = False, workers:
         kw = {"workers": engine, "progress": progress}
         timed("compiling the kernels", lambda: compile_kernels([get_task(PEG), get_task(STRIP)]))
         dmps = timed("demonstrations and DMPs", lambda: stage_dmps(store, settings, **kw))
-        with BackgroundTraining(db, dmps, settings, out / "runs", progress) as training:
+        with BackgroundTraining(db, dmps, settings, out / "runs", progress,
+                                executor=executor) as training:
             peg = timed("peg basis sweep", lambda: stage_peg_sweep(store, dmps, settings, **kw))
             strip = timed("strip fixed stiffness",
                           lambda: stage_strip_fixed(store, dmps, settings, **kw))

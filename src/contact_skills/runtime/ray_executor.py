@@ -17,6 +17,13 @@ cluster's CPUs tasks are in flight at a time: every job carries its DMP (1 MB at
 functions), and submitting hundreds at once would fill the object store; an interrupted run
 cancels only those.
 
+A caller may ask more of a job (:meth:`RayExecutor.imap_unordered`): ``cpus`` CPUs reserved
+per task (a SAC training's learner and environment), at most those of the cluster's largest node
+(a task asking more than any node has would wait forever); a ``window`` of jobs in flight other
+than ``2 x`` the CPUs (the trainings that run at once); and a ``stop`` event, polled while it
+waits, so that another thread can end a run whose results a thread of its own consumes (a
+generator running in one thread cannot be closed from another).
+
 Without an address, Ray starts a private local instance (``address="local"``: never another
 user's cluster on this machine, whatever ``RAY_ADDRESS`` says) with ``num_cpus`` CPUs, and shuts
 it down on :meth:`RayExecutor.close`. With an address (``"HOST:PORT"`` of a head started by
@@ -35,6 +42,7 @@ from __future__ import annotations
 
 import pickle
 import socket
+import threading
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any, TypeVar
 
@@ -141,21 +149,54 @@ class RayExecutor(Executor):
         """CPUs of the cluster (connecting first if needed)."""
         return max(1, int(self._connect().cluster_resources().get("CPU", 1)))
 
-    def imap_unordered(self, fn: Callable[[J], R], jobs: Iterable[J]) -> Iterator[R]:
+    def node_cpus(self) -> int:
+        """CPUs of the cluster's largest live node: the most one task can reserve."""
+        nodes = [n for n in self._connect().nodes() if n.get("Alive")]
+        return max([1, *(int(n.get("Resources", {}).get("CPU", 0)) for n in nodes)])
+
+    def imap_unordered(self, fn: Callable[[J], R], jobs: Iterable[J], *, cpus: int = 1,
+                       window: int | None = None, stop: threading.Event | None = None
+                       ) -> Iterator[R]:
+        """``fn(job)`` for every job as a task, in completion order (module docstring).
+
+        ``cpus``: CPUs each task reserves (at most :meth:`node_cpus`); ``window``: tasks in
+        flight at a time (default twice the cluster's CPUs); ``stop``: once set, the results end
+        within half a second and the tasks in flight are cancelled.
+        """
         ray = self._connect()
+        if cpus < 1 or (window is not None and window < 1):
+            raise ValueError(f"need cpus >= 1 and window >= 1, got {cpus} and {window}")
+        remote = self._remote if cpus == 1 else self._remote.options(
+            num_cpus=min(int(cpus), self.node_cpus()))
         pending = iter(list(jobs))
-        in_flight = []
-        window = 2 * self.cpus()
+        in_flight: list[Any] = []
+        window = window or 2 * self.cpus()
+
+        def first_done() -> Any:
+            """The next finished task (``None``: stopped)."""
+            nonlocal in_flight
+            while True:
+                ready, in_flight = ray.wait(in_flight, num_returns=1,
+                                            timeout=None if stop is None else 0.5)
+                if ready:
+                    return ready[0]
+                if stop is not None and stop.is_set():
+                    return None
+
         try:
             for job in pending:
-                in_flight.append(self._remote.remote(fn, job))
+                if stop is not None and stop.is_set():
+                    return
+                in_flight.append(remote.remote(fn, job))
                 if len(in_flight) < window:
                     continue
-                ready, in_flight = ray.wait(in_flight, num_returns=1)
-                yield pickle.loads(ray.get(ready[0]))
+                if (ref := first_done()) is None:
+                    return
+                yield pickle.loads(ray.get(ref))
             while in_flight:
-                ready, in_flight = ray.wait(in_flight, num_returns=1)
-                yield pickle.loads(ray.get(ready[0]))
+                if (ref := first_done()) is None:
+                    return
+                yield pickle.loads(ray.get(ref))
         finally:  # an interruption (or a failed job) leaves no task behind
             for ref in in_flight:
                 # force: end the worker process; a polite cancel (KeyboardInterrupt in the task)
