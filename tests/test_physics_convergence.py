@@ -64,3 +64,23 @@ def test_a_setting_converges_only_inside_both_tolerances_and_the_cheapest_is_cho
     assert [summary[k]["converged"] for k in (ref, "a", "b", "c")] == [True, True, False, False]
     assert summary["a"]["cpu_per_sim_second"] == pytest.approx(1.0)
     assert C.choose(list(summary.values())) == "a"
+
+
+def test_a_terminated_trial_is_compared_with_the_reference_over_its_contact(tmp_path,
+                                                                              monkeypatch):
+    """The strip at its low stiffness terminates (its last cycle sends no command); its trace is
+    saved by the reference and compared against by another setting."""
+    import pickle
+
+    from contact_skills.demos import make_demonstration
+    from contact_skills.dmp import ContactDMP
+    from contact_skills.tasks import adhesive_strip as A
+
+    monkeypatch.setattr(C, "REFERENCE", Physics(1))
+    path = tmp_path / "dmp.pkl"
+    path.write_bytes(pickle.dumps(ContactDMP.fit(make_demonstration(A.NAME, 0), 100)))
+    rows = [C.run_job(C.Job(s, A.NAME, "low", 0, 0, str(path), ("fixed", A.LOW), str(tmp_path)))
+            for s in (Physics(1), Physics(1, "euler"))]
+    assert all(r["ending"].startswith("terminated: ") for r in rows)
+    assert rows[0]["rms_force"] is None  # the reference itself
+    assert 0.0 <= rows[1]["rms_force"] < 10.0 and rows[1]["penetration"] > 0.0

@@ -165,13 +165,16 @@ def run_job(job: Job) -> dict[str, Any]:
            "peak_force": float(np.linalg.norm(f, axis=1).max()) if len(f) else 0.0,
            "penetration": deepest,
            "cycles": len(record), "cpu_seconds": cpu, "rms_force": None}
-    ref_touch = np.asarray(touching[:len(record)], bool)
+    # a cycle that ends the episode (terminated, robot error) records a row but sends no command
+    ref_touch = np.zeros(len(record), bool)
+    ref_touch[:min(len(record), len(touching))] = touching[:len(record)]
     if job.setting == REFERENCE:
         np.savez_compressed(job.trace_file, force=f, touching=ref_touch)
     else:
         ref = np.load(job.trace_file)
         n = min(len(f), len(ref["force"]))
-        mask = ref["touching"][:n]
+        mask = np.zeros(n, bool)
+        mask[:min(n, len(ref["touching"]))] = ref["touching"][:n]
         if mask.any():
             diff = (f[:n] - ref["force"][:n])[mask]
             row["rms_force"] = float(np.sqrt(np.mean(np.sum(diff.astype(float) ** 2, axis=1))))
