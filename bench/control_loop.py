@@ -35,6 +35,9 @@ same physics states, checked bit for bit:
 - ``loop``: the same ``Execution.run(n)`` on a stand-in robot that reads one fixed (pressed) state
   and ignores commands: the execution loop alone.
 
+Times are this thread's CPU time (``time.thread_time``): time the shared machine gives other
+processes is not counted (what they do to the caches still is).
+
 The cost per cycle is attributed as ``full = bare (physics) + loop + the rest`` (the robot's IK,
 impedance, FCI checks and sensor model, and their Python calls), the rest taken run by run (the
 loops of one run follow each other, so a busy spell hits them alike) and reported as the median
@@ -198,11 +201,11 @@ def replay(m: mujoco.MjModel, d: mujoco.MjData, start: mujoco.MjData, controls: 
     sub-steps in one call; returns the seconds of the stepping."""
     mujoco.mj_copyData(d, m, start)
     ctrl, step = d.ctrl, mujoco.mj_step
-    t = time.perf_counter()
+    t = time.thread_time()
     for row in controls:
         ctrl[:] = row
         step(m, d, n_substeps)
-    return time.perf_counter() - t
+    return time.thread_time() - t
 
 
 def paired_times(robot: SimulatedPanda, ex: Execution, twin: SimulatedPanda, twin_ex: Execution,
@@ -229,9 +232,9 @@ def paired_times(robot: SimulatedPanda, ex: Execution, twin: SimulatedPanda, twi
         times["loop"] = []
     for _ in range(repeats):
         mujoco.mj_copyData(start, m, d)
-        t = time.perf_counter()
+        t = time.thread_time()
         ex.run(n)
-        times["full"].append(time.perf_counter() - t)
+        times["full"].append(time.thread_time() - t)
         log_controls(twin, twin_ex, n, controls)
         if not (np.array_equal(twin.data.qpos, d.qpos) and np.array_equal(twin.data.qvel, d.qvel)):
             raise RuntimeError("the twin robot diverged from the timed one")
@@ -245,9 +248,9 @@ def paired_times(robot: SimulatedPanda, ex: Execution, twin: SimulatedPanda, twi
         finally:
             m.opt.disableflags = flags
         if loop is not None:
-            t = time.perf_counter()
+            t = time.thread_time()
             loop.run(n)
-            times["loop"].append(time.perf_counter() - t)
+            times["loop"].append(time.thread_time() - t)
     return times
 
 

@@ -18,8 +18,8 @@ BENCH = Path(__file__).resolve().parent.parent / "bench"
 def run_bench(name: str, *args: str, timeout: float) -> subprocess.CompletedProcess:
     """``python bench/NAME ARGS``; its exit code says whether its targets were met (1 if not),
     so only a crash (a traceback) fails here."""
-    done = subprocess.run([sys.executable, str(BENCH / name), *args], capture_output=True,
-                          text=True, timeout=timeout)
+    done = subprocess.run([sys.executable, str(BENCH / name), *args], check=False,
+                          capture_output=True, text=True, timeout=timeout)
     assert "Traceback" not in done.stderr, done.stderr
     assert done.returncode in (0, 1), (done.returncode, done.stderr)
     return done
