@@ -595,3 +595,14 @@ def test_a_background_training_counts_as_one_more_job_of_the_total():
     assert beside["predicted"]["1"] == alone["predicted"]["1"] + 74.0
     assert beside["predicted"]["2"] == 70.0 + (280.0 + 74.0) / 2
     assert beside["predicted"]["32"] == 70.0 + 74.0  # the serial rest, then the training
+
+
+def test_offsets_beyond_the_table_s_run_on_the_first_sweep_demos_demonstrations():
+    from contact_skills.experiments import _demos_at
+
+    full = Settings()
+    assert (full.sweep_demos, full.baseline_demos) == (1, None)
+    assert [_demos_at(full, off) for off in full.sweep_offsets] == [None, 1, None, 1, 1]
+    assert _demos_at(full, 0.0005, demos=3) == 1 and _demos_at(full, 0.001, demos=3) == 3
+    everyone = Settings(sweep_demos=None)
+    assert {_demos_at(everyone, off) for off in everyone.sweep_offsets} == {None}

@@ -150,6 +150,13 @@ class Settings:
         ``seed + 2`` (the validation trials). Every SAC row pools them and gives their spread.
     sweep_offsets
         Offsets (m, base ``+y``) of the offset sweep; 0 and 1 mm reuse the table's conditions.
+    sweep_demos
+        On how many of the demonstrations (the first ones) the offset sweep runs its offsets
+        beyond the table's 0 and 1 mm; ``None``: all of them. One by default: the spread across
+        demonstrations is the table's (its rows run on every one), and the sweep asks how each
+        method degrades with the offset, which SAC's spread across training seeds and the
+        fixed rows' trials answer on one demonstration (in full mode the other four tripled
+        the sweep's trials and answered no further question).
     auto_grid, auto_margin
         Basis counts searched by the automatic choice and the fraction of the FCI limits allowed.
     wrench_cutoff
@@ -196,6 +203,7 @@ class Settings:
     sac_variants: tuple[SacVariant, ...] = SAC_VARIANTS
     sac_peg: bool = True
     sweep_offsets: tuple[float, ...] = (0.0, 0.0005, 0.001, 0.002, 0.003)
+    sweep_demos: int | None = 1
     auto_grid: tuple[int, ...] = (50, 100, 200, 500, 1_000, 2_000, 5_000, 10_000)
     auto_margin: float = 0.8
     wrench_cutoff: float | None = DEFAULT_WRENCH_CUTOFF
@@ -673,6 +681,16 @@ def stage_peg_sweep(store: Store, dmps: dict[str, Any], settings: Settings, *, w
 
 
 _STRIP_METHODS = ("low", "middle", "high")
+TABLE_OFFSETS = (0.0, 0.001)
+"""The offsets (m, base ``+y``) of Table I's strip rows: the original and the paper's 1 mm."""
+
+
+def _demos_at(settings: Settings, offset_y: float, demos: int | None = None) -> int | None:
+    """On how many of the first demonstrations a row at ``offset_y`` runs: every one (``None``)
+    at :data:`TABLE_OFFSETS`, the first ``sweep_demos`` beyond them; at most ``demos``."""
+    counts = [n for n in (demos, None if offset_y in TABLE_OFFSETS else settings.sweep_demos)
+              if n is not None]
+    return min(counts) if counts else None
 
 
 def _strip_stiffness(method: str) -> tuple[float, ...]:
@@ -681,9 +699,12 @@ def _strip_stiffness(method: str) -> tuple[float, ...]:
     return tuple({"low": S.LOW, "middle": S.MIDDLE, "high": S.HIGH}[method])
 
 
-def _fixed_strip_rows(dmps: dict[str, Any], settings: Settings, offset_y: float) -> list[_Row]:
-    """The paper's three fixed strip stiffnesses at ``offset_y``, on every demonstration."""
-    ids, seeds = _dmp_ids(dmps, STRIP, settings.strip_basis), _seeds(dmps, STRIP)
+def _fixed_strip_rows(dmps: dict[str, Any], settings: Settings, offset_y: float,
+                      demos: int | None = None) -> list[_Row]:
+    """The paper's three fixed strip stiffnesses at ``offset_y``, on every demonstration (the
+    first ``demos`` if given)."""
+    ids = _dmp_ids(dmps, STRIP, settings.strip_basis)[:demos]
+    seeds = _seeds(dmps, STRIP)[:demos]
     return [_table_row([Condition(m, STRIP, i, _strip_stiffness(m), offset_y) for i in ids],
                        seeds) for m in _STRIP_METHODS]
 
@@ -692,7 +713,7 @@ def stage_strip_fixed(store: Store, dmps: dict[str, Any], settings: Settings, *,
                       workers: int = 1, progress: Progress = _quiet) -> list[dict[str, Any]]:
     """Stage 3: the strip at the paper's fixed stiffnesses, original and 1 mm offset, on every
     demonstration."""
-    rows = [r for off in (0.0, 0.001) for r in _fixed_strip_rows(dmps, settings, off)]
+    rows = [r for off in TABLE_OFFSETS for r in _fixed_strip_rows(dmps, settings, off)]
     return _run_rows(store, rows, settings, workers=workers, progress=progress)
 
 
@@ -734,15 +755,16 @@ def _find_run(store: Store, task: str, dmp_id: int, settings: Settings, seed: in
 
 
 def _sac_row(dmps: dict[str, Any], settings: Settings, sac: dict[str, Any], offset_y: float,
-             method: str = "SAC", task: str = STRIP) -> _Row:
+             method: str = "SAC", task: str = STRIP, demos: int | None = None) -> _Row:
     """The row (its conditions and how to make it, for :func:`_run_rows`) of the policies of
     every training seed (``sac["runs"]``, each its chosen checkpoint) on every demonstration's
-    DMP of ``task`` at ``offset_y``: one row pooling them, with ``per_train_seed`` (each seed's
-    counts over the demonstrations) and the spread of its rates."""
+    DMP of ``task`` (the first ``demos`` if given) at ``offset_y``: one row pooling them, with
+    ``per_train_seed`` (each seed's counts over the demonstrations) and the spread of its
+    rates."""
     from contact_skills.runtime import get_task
 
-    ids = _dmp_ids(dmps, task, _learning_basis(settings, task))
-    seeds = _seeds(dmps, task)
+    ids = _dmp_ids(dmps, task, _learning_basis(settings, task))[:demos]
+    seeds = _seeds(dmps, task)[:demos]
     K0 = tuple(float(k) for k in get_task(task).stiffness)
     conds = [Condition(method, task, i, K0, offset_y, policy_id=int(run["checkpoint_id"]))
              for run in sac["runs"] for i in ids]
@@ -786,18 +808,21 @@ def stage_sac(store: Store, dmps: dict[str, Any], settings: Settings, run_root: 
     draw from it); ``runs`` lists every seed's, ``variants`` the runs of every variant of
     ``sac_variants`` (beyond the paper; evaluated in the offset sweep). With ``sac_peg`` the
     same on peg-in-hole under ``"peg"``, evaluated at ``peg_offsets`` (``"peg"["evaluations"]``,
-    the variants' rows in ``"peg"["variant_rows"]``)."""
+    the variants' rows in ``"peg"["variant_rows"]``; beyond 0 and 1 mm on the first
+    ``sweep_demos`` demonstrations, :func:`_demos_at`)."""
     settings.check_sac_seeds()
     kw = {"workers": workers, "progress": progress}
     sac = _sac_task(store, dmps, settings, STRIP, run_root, **kw)
     sac["evaluations"] = _run_rows(store, [_sac_row(dmps, settings, sac, off)
-                                           for off in (0.0, 0.001)], settings, **kw)
+                                           for off in TABLE_OFFSETS], settings, **kw)
     if settings.sac_peg:
         peg = _sac_task(store, dmps, settings, PEG, run_root, **kw)
-        peg["evaluations"] = _run_rows(store, [_sac_row(dmps, settings, peg, off, task=PEG)
-                                               for off in settings.peg_offsets], settings, **kw)
+        peg["evaluations"] = _run_rows(
+            store, [_sac_row(dmps, settings, peg, off, task=PEG, demos=_demos_at(settings, off))
+                    for off in settings.peg_offsets], settings, **kw)
         peg["variant_rows"] = _run_rows(
-            store, [_sac_row(dmps, settings, v, off, method=v["method"], task=PEG)
+            store, [_sac_row(dmps, settings, v, off, method=v["method"], task=PEG,
+                             demos=_demos_at(settings, off))
                     for v in peg["variants"] for off in settings.peg_offsets], settings, **kw)
         sac["peg"] = peg
     return sac
@@ -1290,12 +1315,14 @@ def stage_offset_sweep(store: Store, dmps: dict[str, Any], sac: dict[str, Any],
                        settings: Settings, *, workers: int = 1,
                        progress: Progress = _quiet) -> list[dict[str, Any]]:
     """Stage 5 (beyond the paper): each strip method (the paper's three, SAC and every SAC
-    variant) at every offset of ``sweep_offsets``, on every demonstration."""
+    variant) at every offset of ``sweep_offsets``: at the table's 0 and 1 mm on every
+    demonstration, at the others on the first ``sweep_demos``."""
     rows = []
     for off in settings.sweep_offsets:
-        rows += _fixed_strip_rows(dmps, settings, off)
-        rows.append(_sac_row(dmps, settings, sac, off))
-        rows += [_sac_row(dmps, settings, v, off, method=v["method"])
+        n = _demos_at(settings, off)
+        rows += _fixed_strip_rows(dmps, settings, off, n)
+        rows.append(_sac_row(dmps, settings, sac, off, demos=n))
+        rows += [_sac_row(dmps, settings, v, off, method=v["method"], demos=n)
                  for v in sac.get("variants", [])]
     return _run_rows(store, rows, settings, workers=workers, progress=progress)
 
@@ -1371,9 +1398,9 @@ def stage_baselines(store: Store, dmps: dict[str, Any], settings: Settings, cach
                                None))
         offsets = settings.sweep_offsets if task == STRIP else settings.peg_offsets
         ids, seeds = _dmp_ids(dmps, task, n), _seeds(dmps, task)
-        ids, seeds = ids[:settings.baseline_demos], seeds[:settings.baseline_demos]
+        at = {off: _demos_at(settings, off, settings.baseline_demos) for off in offsets}
         rows = _run_rows(store, [_table_row([Condition(m, task, i, K, off, schedule=sch)
-                                             for i in ids], seeds)
+                                             for i in ids[:at[off]]], seeds[:at[off]])
                                  for off in offsets for m, K, sch in methods], settings, **kw)
         out[task] = {"n_basis": n, "searches": searches, "rows": rows}
     return out
