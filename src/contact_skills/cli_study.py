@@ -15,7 +15,7 @@ __all__ = ["study_app"]
 
 study_app = typer.Typer(name="study", no_args_is_help=True, rich_markup_mode="markdown",
                         help="Studies beyond reproduce, each regenerating one results document "
-                             "from the store (task-fidelity, convergence).")
+                             "from the store (task-fidelity, convergence, cost).")
 
 
 @study_app.command("task-fidelity")
@@ -88,4 +88,35 @@ def convergence(
     _emit(as_json, {"report": str(out / "report.md"), "choice": result["choice"],
                     "seconds": time.perf_counter() - t0},
           lambda c: c.print(f"report: {out / 'report.md'} (choice: {result['choice']})",
+                            markup=False, highlight=False))
+
+
+@study_app.command("cost")
+def cost(
+    sample: Annotated[int, typer.Option(
+        "--sample", min=1, help="Trials per task whose CPU-seconds are measured.")] = 10,
+    train_steps: Annotated[int, typer.Option(
+        "--train-steps", min=200, help="Steps of the SAC training whose CPU-seconds per step "
+        "are measured.")] = 1_500,
+    out: Annotated[Path, typer.Option("--out", help="Directory of report.md.")
+                   ] = Path("study-cost"),
+    workers: Annotated[int, typer.Option("--workers", min=1, help="Worker processes.")] = 2,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")
+                       ] = False,
+) -> None:
+    """What full, paper and quick mode cost, predicted (issue 26): the trials of every stage
+    counted from the mode's settings, times the CPU-seconds of a sample of trials and of a
+    short SAC training measured now; writes OUT/report.md."""
+    from contact_skills import cost as C
+    from contact_skills.cli import _emit
+    from contact_skills.experiments import Settings
+
+    measured = C.measure(out, sample=sample, train_steps=train_steps, workers=workers)
+    modes = {"full mode": Settings(), "paper mode": Settings.paper_mode(),
+             "quick mode (a smoke run)": Settings.quick_mode()}
+    report = C.write_report(out, measured, modes)
+    full = C.predict(modes["full mode"], measured)
+    _emit(as_json, {"report": str(report), "full_cpu_hours": full["cpu_hours"],
+                    "full_wall_hours": full["wall_hours"]},
+          lambda c: c.print(f"report: {report}; full mode {full['cpu_hours']:.1f} CPU-hours",
                             markup=False, highlight=False))
