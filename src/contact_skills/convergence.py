@@ -3,7 +3,8 @@ finely MuJoCo integrates them?
 
 The same trials run under several numerical settings (:data:`SETTINGS`: sub-steps per control
 cycle, integrator, solver iterations and tolerance; :class:`~contact_skills.robot.physics.Physics`)
-and each is compared with the finest, :data:`REFERENCE`, trial by trial. The trials: on each
+and each is compared with the finest, :data:`REFERENCE`, trial by trial. The trials are
+validation trials (:data:`VALIDATION_SEED`), since the study makes a choice: on each
 teacher's demonstration, both tasks at the strip's three fixed stiffnesses (low, middle, high;
 the same levels on the peg, its low K^o at its limits' 1 Nm/rad), plus a time-varying source per
 task: on the strip a SAC policy trained for the study at the tasks' default physics, on the peg
@@ -44,6 +45,10 @@ from contact_skills.robot.physics import Physics
 __all__ = ["FORCE_TOLERANCE", "OUTCOME_AGREEMENT", "REFERENCE", "SETTINGS", "Job", "choose",
            "run_study", "summarise", "table", "unprobed_speed", "write_report"]
 
+VALIDATION_SEED = 2
+"""The trials' seed: the validation trials (:func:`~contact_skills.baselines.validation_seed` of
+the test seed 0), since the study chooses a setting."""
+
 REFERENCE = Physics(8)
 """The finest setting, the reference of every comparison."""
 
@@ -78,7 +83,7 @@ class Job:
     dmp_path: str
     source: tuple[str, Any]
     traces: str
-    seed: int = 0
+    seed: int = VALIDATION_SEED
 
     @property
     def key(self) -> str:
@@ -346,8 +351,8 @@ def unprobed_speed(out: Path, settings: Iterable[Physics], teacher: int) -> dict
     for s in settings:
         sim = cpu = 0.0
         for task, path in dmps.items():
-            r = run_trial(get_task(task), _load_dmp(path), FixedStiffness(A.MIDDLE), seed=0,
-                          trial=0, physics=s)
+            r = run_trial(get_task(task), _load_dmp(path), FixedStiffness(A.MIDDLE),
+                          seed=VALIDATION_SEED, trial=0, physics=s)
             sim += len(r.record) * 1e-3
             cpu += r.cpu_seconds
         speed[s.label] = sim / cpu

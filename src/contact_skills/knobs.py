@@ -100,6 +100,10 @@ KNOBS: tuple[Knob, ...] = (
          "press_fit_stages", (STRIP,), (1, 2, 4), 4,
          "AdhesiveStripParams.press_fit_stages: resistance growing with the engaged depth "
          "(interference fit, F = mu p A); 1 = the earlier Coulomb model"),
+    Knob("stage_timeconst", "strip: time constant of the press fit's stage ends and friction (s)",
+         "task", "stage_timeconst", (STRIP,), (0.0005, 0.001, 0.002), 0.002,
+         "AdhesiveStripParams.solref's 2 ms (the tape's bulk, as every contact); 0.5 ms = the "
+         "earlier two time steps at 4 sub-steps (bench/convergence.py: unresolved)"),
     Knob("press_fit", "strip: press-fit force per length of tape (N/m; 400 = 0.4 N/mm)", "task",
          "press_fit_per_length", (STRIP,), (200.0, 400.0, 800.0), 400.0,
          "AdhesiveStripParams.press_fit_per_length (push-in seals: a few tens of N per 100 mm)"),

@@ -77,7 +77,12 @@ Geometry, materials and why (chosen from real parts, before any trial was run)
   ball, E about 0.5 GPa: tens of um at 12 N), so the peg's reasoning carries over:
   ``solref = (0.002, 1)``, the ``solimp`` ramp over the first 0.1 mm (Hunt-Crossley-like onset),
   and ``N_SUBSTEPS = 4`` physics steps of 0.25 ms per control cycle. The channel bottom (joint
-  limit) uses the same time constant.
+  limit) uses the same time constant, and so do the press fit's stage ends and its Coulomb
+  friction (``stage_timeconst`` = 2 ms, the tape's bulk against the channel, full impedance from
+  the start). These were "the stiffest limit the integrator takes", two time steps
+  (``2e-3 / N_SUBSTEPS``): a constant tied to the step, which a finer step can never converge
+  on. The timestep convergence study (``bench/convergence.py``, issue 26) found it unresolved at
+  4 sub-steps: the strip terminated on F_z in trials that 8 and 2 sub-steps finished.
 
 Trial variation (seeded, per trial)
 -----------------------------------
@@ -170,6 +175,7 @@ class AdhesiveStripParams:
     segment_armature: float = 0.2  # kg per stage, numerical (module docstring)
     press_fit_per_length: float = 400.0  # N/m (0.4 N/mm): the force that pushes a segment home
     press_fit_stages: int = 4  # 1 = a constant resistance (module docstring)
+    stage_timeconst: float = 0.002  # s, the stage ends' and the press fit's constraints
     arc_radius: float = 0.25
     channel_length: float = 0.20
     clamp_length: float = 0.015
@@ -360,9 +366,10 @@ def add_fixture(spec, params: AdhesiveStripParams, sample: TrialSample | None = 
     share = params.stage_resistance()
     names = segment_joint_names(params)
     bottom = {"solref_limit": list(params.solref), "solimp_limit": list(params.solimp)}
-    # a stage's end is no contact: the stiffest limit the integrator takes (two time steps, full
-    # impedance from the start); the last stage's is the channel bottom, a contact
-    stage_end = {"solref_limit": [2e-3 / N_SUBSTEPS, 1.0],
+    # a stage's end is the tape's bulk meeting the next depth of the fit: the contacts' time
+    # constant (stage_timeconst, full impedance from the start); the last stage's end is the
+    # channel bottom, a contact with the onset ramp
+    stage_end = {"solref_limit": [params.stage_timeconst, 1.0],
                  "solimp_limit": [0.99, 0.99, 0.001, 0.5, 2.0]}
     for i in range(params.n_segments):
         (x, y), t = centreline(params, cl + (i + 0.5) * L, sample)
@@ -377,7 +384,7 @@ def add_fixture(spec, params: AdhesiveStripParams, sample: TrialSample | None = 
                           limited=mujoco.mjtLimited.mjLIMITED_TRUE,
                           frictionloss=float(press[i] * share[k]),
                           armature=params.segment_armature,
-                          solref_friction=[2e-3 / N_SUBSTEPS, 1.0],
+                          solref_friction=[params.stage_timeconst, 1.0],
                           solimp_friction=[0.9999, 0.9999, 0.001, 0.5, 2.0],
                           **(bottom if k == stages - 1 else stage_end))
             if k < stages - 1:  # the stages above the last carry a share of the tape's mass
