@@ -128,7 +128,7 @@ KNOBS: tuple[Knob, ...] = (
          "the tasks' N_SUBSTEPS: a 2 ms contact time constant over several steps "
          "(bench/convergence.py measures the agreement)"),
     Knob("force_threshold", "strip: termination force threshold e_term,F (N)", "termination",
-         "force", (STRIP,), (3.0, 6.0, 10.0, 15.0), 10.0,
+         "force", (STRIP,), (3.0, 7.0, 10.0, 15.0), 7.0,
          "adhesive_strip.TERMINATION (the demonstrations' own replays must pass)"),
 )
 """The declared knobs of the sensitivity sweep (:func:`stage_sensitivity`)."""

@@ -134,8 +134,8 @@ STIFFNESS = MIDDLE
 LIMITS = GainLimits(ko_min=0.5)
 """Gain limits for fixed-stiffness executions: the paper's, with ``K^o`` down to the 0.5 Nm/rad
 of its low setting (below the RL action range ``[1, 40]``; a fixed stiffness is never slewed)."""
-TERMINATION = TerminationRule(force=10.0)
-"""The paper's ``e_term`` (0.01 m, 0.1 rad, 1 Nm) with the force element widened from 3 N to 10 N.
+TERMINATION = TerminationRule(force=7.0)
+"""The paper's ``e_term`` (0.01 m, 0.1 rad, 1 Nm) with the force element widened from 3 N to 7 N.
 
 Rule (issue 11): termination reads the wrench as the sensor delivers it, and its force threshold
 must admit the demonstration itself: the paper's 3 N if every teacher's own replay passes it,
@@ -143,9 +143,10 @@ else the largest deviation of a demonstration's delivered wrench from the force 
 own 500-basis DMP (:func:`demonstration_force_deviation`), over teacher seeds 0-4, rounded up to
 the next newton. The replays do not pass 3 N (the largest deviations are in Fz where the ball
 lands on the tape and a press-fit stage gives, a contact event of a few ms that the fit smooths
-over the basis width): on the channel with the staged press fit the largest is 9.6 N (teacher
-2), which sets 10 N (12 N on the earlier crowned strip); ``tests/test_adhesive_strip.py`` checks
-the rule on the teachers. The position, orientation and moment elements are the paper's."""
+over the basis width): on the channel with the staged press fit, its stage ends at the
+contacts' 2 ms (``stage_timeconst``), the largest is 7.0 N (6.96), which sets 7 N (10 N while the
+stage ends were two time steps, whose force spikes reached 9.6 N; 12 N on the earlier crowned
+strip); ``tests/test_adhesive_strip.py`` checks the rule on the teachers. The position, orientation and moment elements are the paper's."""
 TEACHER_ARM = HumanArm(stiffness=1500.0, rot_stiffness=15.0)
 """The demonstrating person's arm while pressing the strip: co-contracted. A person pressing
 ~10 N down while following a curve stiffens the arm: endpoint stiffness rises several-fold with
