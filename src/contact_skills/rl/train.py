@@ -2,7 +2,8 @@
 
 A run lives in ``run_dir``::
 
-    config.json                  what was trained (task, steps, seed, envs, env settings, SAC)
+    config.json                  what was trained (task, steps, seed, envs, env settings, SAC,
+                                 the learner: ``algo``, ``"sac"`` when absent)
     dmp.npz                      the DMP the run executes, as a DMP file
                                  (:func:`contact_skills.persistence.save_dmp`), so that a
                                  resume and an evaluation use the same one
@@ -39,6 +40,10 @@ arm at rest), and checkpoints wait for the end of an episode. Ctrl-C there
 episodes) writes a checkpoint of the run as it is before the run stops
 (:class:`TrainingInterrupted`); the run's config keeps the robot's settings (``robot``), and a
 resume must give the same.
+
+The learner is the paper's SAC unless the run was started with ``algo="crossq"``
+(:mod:`contact_skills.rl.sac`: CrossQ with the paper's networks, an option); a resume keeps the
+run's learner, and its checkpoints load through the same :meth:`~contact_skills.rl.sac.PaperSAC.load`.
 
 Several seeds at once: :func:`train_seeds` starts one run per seed, each a job of an
 :class:`~contact_skills.runtime.executor.Executor` (worker processes, or Ray tasks on a cluster).
@@ -230,7 +235,8 @@ def train_seeds(task: str, dmp: ContactDMP | int | None, seeds: list[int], run_r
 
 def _new_config(task: str, dmp: ContactDMP, dmp_id: int | None, steps: int, seed: int, envs: int,
                 checkpoint_every: int, env_kwargs: dict[str, Any], sac_kwargs: dict[str, Any],
-                run_dir: Path, robot: dict[str, Any] | None) -> dict[str, Any]:
+                run_dir: Path, robot: dict[str, Any] | None,
+                algo: str = "sac") -> dict[str, Any]:
     env = {"policy_period": DEFAULT_POLICY_PERIOD, "rate_limit": "cycle", **env_kwargs}
     env["offset"] = [float(x) for x in np.asarray(env.get("offset", (0.0, 0.0, 0.0)), float)]
     if "extra_observations" in env:
@@ -239,7 +245,8 @@ def _new_config(task: str, dmp: ContactDMP, dmp_id: int | None, steps: int, seed
         env["offset_range"] = [float(x) for x in env["offset_range"]]
     return {"task": task, "dmp_id": dmp_id, "n_basis": dmp.n_basis, "steps": int(steps),
             "seed": int(seed), "envs": int(envs), "checkpoint_every": int(checkpoint_every),
-            "env": env, "sac": sac_kwargs, "run_dir": str(run_dir), "robot": robot}
+            "env": env, "sac": sac_kwargs, "algo": algo, "run_dir": str(run_dir),
+            "robot": robot}
 
 
 def train(task: str | Task | None = None, dmp: ContactDMP | int | None = None, *,
@@ -249,7 +256,8 @@ def train(task: str | Task | None = None, dmp: ContactDMP | int | None = None, *
           progress: Callable[[dict[str, Any]], None] | None = None,
           env_kwargs: dict[str, Any] | None = None, sac_kwargs: dict[str, Any] | None = None,
           subprocess: bool = True, threads: int | None = None,
-          robot_env: EnvFactory | None = None, robot: dict[str, Any] | None = None) -> RunInfo:
+          robot_env: EnvFactory | None = None, robot: dict[str, Any] | None = None,
+          algo: str | None = None) -> RunInfo:
     """Train the paper's SAC on ``task``, or resume the run in ``run_dir`` / ``run_id``.
 
     Parameters
@@ -281,6 +289,11 @@ def train(task: str | Task | None = None, dmp: ContactDMP | int | None = None, *
     robot_env, robot
         Train on a real robot (module docstring): the factory of its environment and the
         robot's settings (JSON values) kept with the run; a resume must give the same settings.
+    algo
+        The learner, one of :data:`contact_skills.rl.sac.ALGOS`: ``"sac"`` (the paper's, the
+        default) or ``"crossq"`` (sb3-contrib's CrossQ with the paper's networks; needs the
+        ``crossq`` extra). Stored with the run; a resume keeps it (a different one is an error).
+        ``sac_kwargs`` then go to that learner.
 
     Raises
     ------
@@ -296,7 +309,7 @@ def train(task: str | Task | None = None, dmp: ContactDMP | int | None = None, *
         raise ValueError("training on a robot needs both its environment and its settings")
     config, run_dir, manifest, run_id = _resolve_run(
         task, dmp, steps, seed, envs, run_dir, store, run_id, checkpoint_every, env_kwargs,
-        sac_kwargs, robot)
+        sac_kwargs, robot, algo)
     dmp_obj = load_dmp(run_dir / "dmp.npz")
     total, n_envs, seed_ = config["steps"], config["envs"], config["seed"]
     rows: list[dict[str, Any]] = list(manifest["curve"]) if manifest else []
@@ -398,17 +411,18 @@ def _model(venv, config: dict[str, Any], manifest: dict[str, Any] | None, run_di
     fresh exploration noise, seeded by the step it resumes at)."""
     from stable_baselines3.common.utils import set_random_seed
 
-    from contact_skills.rl.sac import PaperSAC, make_sac
+    from contact_skills.rl.sac import PaperSAC, make_learner
 
     seed = config["seed"]
     if manifest is None:
         set_random_seed(seed)
-        model = make_sac(venv, total_steps=config["steps"], n_envs=config["envs"],
-                         **config["sac"], **(BETWEEN_EPISODES if on_robot else {}))
+        model = make_learner(config.get("algo", "sac"), venv, total_steps=config["steps"],
+                             n_envs=config["envs"], **config["sac"],
+                             **(BETWEEN_EPISODES if on_robot else {}))
         model.action_space.seed(seed)
         return model
     ckpt_dir = run_dir / "checkpoints"
-    model = PaperSAC.load(ckpt_dir / manifest["model"], env=venv, device="cpu")
+    model = PaperSAC.load(ckpt_dir / manifest["model"], env=venv, device="cpu")  # or CrossQ
     model.load_replay_buffer(ckpt_dir / manifest["replay_buffer"])
     set_random_seed(seed + manifest["step"])
     model.action_space.seed(seed + manifest["step"])
@@ -447,8 +461,12 @@ def _curve_callback(rows: list[dict[str, Any]], state: dict[str, Any],
 
 
 def _resolve_run(task, dmp, steps, seed, envs, run_dir, store, run_id, checkpoint_every,
-                 env_kwargs, sac_kwargs, robot):
+                 env_kwargs, sac_kwargs, robot, algo=None):
     """``(config, run_dir, manifest or None, run_id)`` of a new or resumed run."""
+    from contact_skills.rl.sac import ALGOS, crossq_class
+
+    if algo is not None and algo not in ALGOS:
+        raise ValueError(f"unknown learner {algo!r}; expected one of {', '.join(ALGOS)}")
     if run_id is not None:
         if store is None:
             raise ValueError("run_id needs the store that holds the run")
@@ -475,7 +493,10 @@ def _resolve_run(task, dmp, steps, seed, envs, run_dir, store, run_id, checkpoin
         config = _new_config(mod.name, dmp_obj, dmp_id, 40_000 if steps is None else steps,
                              0 if seed is None else seed, 1 if envs is None else envs,
                              5_000 if checkpoint_every is None else checkpoint_every,
-                             dict(env_kwargs or {}), dict(sac_kwargs or {}), run_dir, robot)
+                             dict(env_kwargs or {}), dict(sac_kwargs or {}), run_dir, robot,
+                             algo or "sac")
+        if config["algo"] == "crossq":
+            crossq_class()  # sb3-contrib missing: one clear error, before any file is written
         if config["steps"] < 1 or config["envs"] < 1 or config["checkpoint_every"] < 1:
             raise ValueError(f"steps, envs and checkpoint_every must be positive, got "
                              f"{config['steps']}, {config['envs']}, {config['checkpoint_every']}")
@@ -491,7 +512,8 @@ def _resolve_run(task, dmp, steps, seed, envs, run_dir, store, run_id, checkpoin
         return config, run_dir, None, run_id
     # a resume: the run's own settings
     given = {"task": None if task is None else get_task(task).name, "steps": steps,
-             "seed": seed, "envs": envs, "checkpoint_every": checkpoint_every}
+             "seed": seed, "envs": envs, "checkpoint_every": checkpoint_every, "algo": algo}
+    config.setdefault("algo", "sac")  # runs from before the option trained SAC
     for key, value in given.items():
         if value is not None and value != config[key]:
             raise ValueError(f"run in {run_dir} has {key}={config[key]!r}; cannot resume it with "
