@@ -855,7 +855,7 @@ def train(
         "a draw from LO..HI mm (default: the paper's unshifted training).")] = None,
     reward_scale: Annotated[str, typer.Option(
         "--reward-scale", help="'paper': the reward's e_term as the paper gives them; "
-        "'termination': each set to the task's own termination threshold (the strip's 10 N).")
+        "'termination': each set to the task's own termination threshold (the strip's 7 N).")
     ] = "paper",
     completion: Annotated[str, typer.Option(
         "--completion", help="'paper': the reward's completion term pays every episode that "
@@ -1257,9 +1257,9 @@ def reproduce(
         "only).")] = None,
     workers: Annotated[int, typer.Option("--workers", min=1, help="Worker processes.")] = 2,
     concurrent_trainings: Annotated[int, typer.Option(
-        "--concurrent-trainings", min=1, help="SAC trainings run at once, each a process of "
-        "its own using about one core, beside the trial stages' workers (default 1: one after "
-        "the other).")] = 1,
+        "--concurrent-trainings", min=1, help="SAC trainings run at once, each using about "
+        "one core, beside the trial stages' workers (default 1: one after the other): "
+        "processes of their own, or with --executor ray Ray tasks of one CPU each.")] = 1,
     executor: Engine = "processes",
     ray_address: RayAddress = None,
     db: Db = DEFAULT_DB,
