@@ -100,7 +100,7 @@ def scaled_to_termination(rule: TerminationRule, params: RewardParams = PAPER_RE
 
     The paper normalises each error by the ``e_term`` that terminates it, so that every ``L`` of
     eq. 29 lies in ``[0, 1]`` while the episode runs (module docstring). A task that widens an
-    element (the strip terminates on force at 10 N, not 3 N) breaks that with the paper's values:
+    element (the strip terminates on force at 7 N, not 3 N) breaks that with the paper's values:
     a force error of 6 N, allowed, scores ``L = 1 - 2 / sqrt(3) < 0``. This keeps the paper's
     intent under the task's rule; an element the rule does not watch (``inf``) keeps its value
     from ``params``.
