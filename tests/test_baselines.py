@@ -11,13 +11,16 @@ import pytest
 
 from contact_skills import baselines as B
 from contact_skills.rl.env import default_dmp
-from contact_skills.runtime import FixedStiffness, ThresholdSchedule, get_task
+from contact_skills.runtime import FixedStiffness, TerminationRule, ThresholdSchedule, get_task
 from contact_skills.tasks.adhesive_strip import AdhesiveStripParams
 
-STRIP = get_task("adhesive-strip", AdhesiveStripParams(strip_profile="crown", press_fit_stages=1))
+STRIP = get_task("adhesive-strip", AdhesiveStripParams(strip_profile="crown", press_fit_stages=1,
+                                                      stage_timeconst=0.0005))
 """The earlier crowned strip: its negative lateral stiffness makes a compliant ball fail and a
 stiff one succeed on one nominal trial, cells the searches must tell apart."""
-NOMINAL = {"nominal": True}  # one trial per cell decides: no variation, only sensor noise
+NOMINAL = {"nominal": True, "termination": TerminationRule(force=12.0)}
+"""One trial per cell decides: no variation, only sensor noise; the crowned strip's own
+termination force (12 N by the rule of ``adhesive_strip.TERMINATION``)."""
 
 
 @pytest.fixture(scope="module")
