@@ -1,7 +1,7 @@
 """Bench: the timestep convergence study (issue 26; :mod:`contact_skills.convergence`).
 
 Run from the repository root:  python bench/convergence.py [--out convergence] [--trials 5]
-[--teachers 0,1,2] [--policy-steps 5000] [--workers 2] [--json]
+[--teachers 0,1,2] [--policy-steps 5000] [--workers 2] [--check-reference 16] [--json]
 (about an hour on 2 cores at the defaults; an interrupted run resumes from OUT/trials.jsonl).
 Writes OUT/report.md (the table of settings against the reference) and OUT/results.json, and
 prints the table. Exits non-zero if the tasks' default physics is not among the converged
@@ -32,6 +32,8 @@ def main() -> int:
     ap.add_argument("--teachers", default="0,1,2")
     ap.add_argument("--policy-steps", type=int, default=5_000)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--check-reference", type=int, default=0, metavar="N",
+                    help="also compare the reference with implicitfast at N sub-steps")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     teachers = [int(t) for t in args.teachers.split(",")]
@@ -44,8 +46,16 @@ def main() -> int:
 
     result = C.run_study(args.out, trials=args.trials, teachers=teachers,
                          policy_steps=args.policy_steps, workers=args.workers, progress=progress)
-    speed = C.unprobed_speed(args.out, C.SETTINGS, teachers[0])
-    text = C.write_report(args.out, result, speed)
+    check = None
+    if args.check_reference:
+        finer = Physics(args.check_reference)
+        check = C.run_study(args.out, trials=args.trials, teachers=teachers,
+                            settings=(finer, C.REFERENCE), reference=finer,
+                            policy_steps=args.policy_steps, workers=args.workers,
+                            progress=progress)
+    settings = [*C.SETTINGS, *([Physics(args.check_reference)] if check else [])]
+    speed = C.unprobed_speed(args.out, settings, teachers[0])
+    text = C.write_report(args.out, result, speed, check)
     print(json.dumps({"summary": result["summary"], "choice": result["choice"], "speed": speed})
           if args.json else text)
     converged = {s["setting"] for s in result["summary"] if s["converged"]}

@@ -59,6 +59,8 @@ def test_a_setting_converges_only_inside_both_tolerances_and_the_cheapest_is_cho
     # outcomes agree, median RMS 0.2 N > 0.173 N: not converged
     rows += [_row("c", i, rms=0.2, cpu=0.5) for i in range(100)]
     summary = {s["setting"]: s for s in C.summarise(rows)}
+    # against another reference, the same rows have no reference rows: nothing to summarise
+    assert C.summarise(rows, Physics(16)) == []
     assert summary["a"]["success_agreement"] == pytest.approx(0.98)
     assert summary["a"]["ending_agreement"] == pytest.approx(0.98)
     assert [summary[k]["converged"] for k in (ref, "a", "b", "c")] == [True, True, False, False]
@@ -66,8 +68,7 @@ def test_a_setting_converges_only_inside_both_tolerances_and_the_cheapest_is_cho
     assert C.choose(list(summary.values())) == "a"
 
 
-def test_a_terminated_trial_is_compared_with_the_reference_over_its_contact(tmp_path,
-                                                                              monkeypatch):
+def test_a_terminated_trial_is_compared_with_the_reference_over_its_contact(tmp_path):
     """The strip at its low stiffness terminates (its last cycle sends no command); its trace is
     saved by the reference and compared against by another setting."""
     import pickle
@@ -76,10 +77,10 @@ def test_a_terminated_trial_is_compared_with_the_reference_over_its_contact(tmp_
     from contact_skills.dmp import ContactDMP
     from contact_skills.tasks import adhesive_strip as A
 
-    monkeypatch.setattr(C, "REFERENCE", Physics(1))
     path = tmp_path / "dmp.pkl"
     path.write_bytes(pickle.dumps(ContactDMP.fit(make_demonstration(A.NAME, 0), 100)))
-    rows = [C.run_job(C.Job(s, A.NAME, "low", 0, 0, str(path), ("fixed", A.LOW), str(tmp_path)))
+    rows = [C.run_job(C.Job(s, A.NAME, "low", 0, 0, str(path), ("fixed", A.LOW), str(tmp_path),
+                            reference=Physics(1)))
             for s in (Physics(1), Physics(1, "euler"))]
     assert all(r["ending"].startswith("terminated: ") for r in rows)
     assert rows[0]["rms_force"] is None  # the reference itself

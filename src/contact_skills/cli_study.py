@@ -68,6 +68,9 @@ def convergence(
                                       "the trials (OUT/trials.jsonl, resumed from).")
                    ] = Path("study-convergence"),
     workers: Annotated[int, typer.Option("--workers", min=1, help="Worker processes.")] = 2,
+    check_reference: Annotated[int, typer.Option(
+        "--check-reference", min=0, help="Also compare the reference with implicitfast at this "
+        "many sub-steps (0: no check).")] = 0,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")
                        ] = False,
 ) -> None:
@@ -77,14 +80,21 @@ def convergence(
     interrupted run resumes from OUT/trials.jsonl."""
     from contact_skills import convergence as C
     from contact_skills.cli import _ctrl_c, _emit, _parse_seeds, _progress, _StageBars
+    from contact_skills.robot.physics import Physics
 
     seeds = tuple(_parse_seeds(demos, "'--demos'"))
     t0 = time.perf_counter()
     kept = f"every finished trial is kept in {out / 'trials.jsonl'}; the same command resumes"
     with _ctrl_c(kept), _progress(as_json) as progress:
+        bars = _StageBars(progress, quiet=as_json)
         result = C.run_study(out, trials=trials, teachers=seeds, policy_steps=policy_steps,
-                             workers=workers, progress=_StageBars(progress, quiet=as_json))
-    C.write_report(out, result, C.unprobed_speed(out, C.SETTINGS, seeds[0]))
+                             workers=workers, progress=bars)
+        check = None if not check_reference else C.run_study(
+            out, trials=trials, teachers=seeds, settings=(Physics(check_reference), C.REFERENCE),
+            reference=Physics(check_reference), policy_steps=policy_steps, workers=workers,
+            progress=bars)
+    settings = [*C.SETTINGS, *([Physics(check_reference)] if check else [])]
+    C.write_report(out, result, C.unprobed_speed(out, settings, seeds[0]), check)
     _emit(as_json, {"report": str(out / "report.md"), "choice": result["choice"],
                     "seconds": time.perf_counter() - t0},
           lambda c: c.print(f"report: {out / 'report.md'} (choice: {result['choice']})",

@@ -72,8 +72,8 @@ FORCE_TOLERANCE = 0.1 * math.sqrt(3.0)
 @dataclass(frozen=True)
 class Job:
     """One trial under one setting. ``source`` is ``("fixed", K)`` or ``("policy", path)``;
-    ``reference`` is the folder of the reference's traces (``None`` for the reference itself,
-    which writes them there instead)."""
+    ``traces`` is the folder of ``reference``'s traces, which the reference's own job writes and
+    every other job compares with."""
 
     setting: Physics
     task: str
@@ -83,11 +83,17 @@ class Job:
     dmp_path: str
     source: tuple[str, Any]
     traces: str
+    reference: Physics = REFERENCE
     seed: int = VALIDATION_SEED
 
     @property
+    def is_reference(self) -> bool:
+        return self.setting == self.reference
+
+    @property
     def key(self) -> str:
-        return f"{self.setting.label}|{self.task}|{self.condition}|{self.teacher}|{self.trial}"
+        against = "" if self.reference == REFERENCE else f"{self.reference.label}>"
+        return f"{against}{self.setting.label}|{self.task}|{self.condition}|{self.teacher}|{self.trial}"
 
     @property
     def trace_file(self) -> Path:
@@ -173,7 +179,7 @@ def run_job(job: Job) -> dict[str, Any]:
     # a cycle that ends the episode (terminated, robot error) records a row but sends no command
     ref_touch = np.zeros(len(record), bool)
     ref_touch[:min(len(record), len(touching))] = touching[:len(record)]
-    if job.setting == REFERENCE:
+    if job.is_reference:
         np.savez_compressed(job.trace_file, force=f, touching=ref_touch)
     else:
         ref = np.load(job.trace_file)
@@ -190,13 +196,14 @@ def _ending(outcome: str | None, reason: str | None) -> str:
     return str(outcome) if reason is None else f"{outcome}: {reason}"
 
 
-def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+def summarise(rows: list[dict[str, Any]], reference: Physics = REFERENCE
+              ) -> list[dict[str, Any]]:
     """One summary per setting against the reference's rows of the same trials: agreement of
     success and of the ending, the median and 90th percentile of the RMS force difference, the
     median relative difference of the peak contact force, the median and largest penetration,
     the robot errors, the CPU time per simulated second, and whether it converged."""
     by_key = {(r["task"], r["condition"], r["teacher"], r["trial"]): r
-              for r in rows if r["setting"] == REFERENCE.label}
+              for r in rows if r["setting"] == reference.label}
     out = []
     for label in dict.fromkeys(r["setting"] for r in rows):
         mine = [r for r in rows if r["setting"] == label]
@@ -224,7 +231,7 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "success_rate": float(np.mean([a["success"] for a, _ in pairs])),
             "cpu_per_sim_second": cpu / sim,
         }
-        entry["converged"] = bool(label == REFERENCE.label or (
+        entry["converged"] = bool(label == reference.label or (
             min(success, ending) >= OUTCOME_AGREEMENT
             and entry["rms_force_median"] <= FORCE_TOLERANCE))
         out.append(entry)
@@ -276,7 +283,7 @@ def _policy_checkpoint(out: Path, dmp_path: str, steps: int) -> str:
     from contact_skills.tasks import adhesive_strip as A
 
     run_dir = out / "policy"
-    final = run_dir / f"model_{steps}.zip"
+    final = run_dir / "checkpoints" / f"model_{steps}.zip"
     if not final.exists():
         info = train(A.NAME, _load_dmp(dmp_path), steps=steps, seed=1, run_dir=run_dir,
                      checkpoint_every=max(250, steps // 4))
@@ -285,7 +292,8 @@ def _policy_checkpoint(out: Path, dmp_path: str, steps: int) -> str:
 
 
 def run_study(out_dir: str | Path, *, trials: int = 5, teachers: Iterable[int] = (0, 1, 2),
-              settings: Iterable[Physics] = SETTINGS, policy_steps: int = 5_000,
+              settings: Iterable[Physics] = SETTINGS, reference: Physics = REFERENCE,
+              policy_steps: int = 5_000,
               workers: int = 2, progress: Callable[[str, int, int], None] | None = None
               ) -> dict[str, Any]:
     """Run the study into ``out_dir`` (rows appended to ``trials.jsonl`` as they finish, so an
@@ -294,11 +302,11 @@ def run_study(out_dir: str | Path, *, trials: int = 5, teachers: Iterable[int] =
     from contact_skills.runtime.executor import make_executor
 
     out = Path(out_dir)
-    (out / "traces").mkdir(parents=True, exist_ok=True)
+    (out / f"traces-{reference.label.replace(' ', '_')}").mkdir(parents=True, exist_ok=True)
     teachers = [int(t) for t in teachers]
     settings = list(settings)
-    if REFERENCE not in settings:
-        settings.insert(0, REFERENCE)
+    if reference not in settings:
+        settings.insert(0, reference)
     rows_file = out / "trials.jsonl"
     done = {}
     if rows_file.exists():
@@ -316,9 +324,9 @@ def run_study(out_dir: str | Path, *, trials: int = 5, teachers: Iterable[int] =
                  for task, _, _, n in conds for t in teachers}
     t0 = time.perf_counter()
     with make_executor(workers) as engine, rows_file.open("a") as sink:
-        for setting in sorted(settings, key=lambda s: s != REFERENCE):  # the reference first
+        for setting in sorted(settings, key=lambda s: s != reference):  # the reference first
             jobs = [Job(setting, task, name, t, i, dmp_files[(task, t, n)], source,
-                        str(out / "traces"))
+                        str(out / f"traces-{reference.label.replace(' ', '_')}"), reference)
                     for task, name, source, n in conds for t in teachers for i in range(trials)]
             todo = [j for j in jobs if j.key not in done]
             for k, row in enumerate(engine.imap_unordered(run_job, todo), 1):
@@ -327,11 +335,12 @@ def run_study(out_dir: str | Path, *, trials: int = 5, teachers: Iterable[int] =
                 sink.flush()
                 if progress is not None:
                     progress(setting.label, k, len(todo))
-    wanted = {Job(s, task, name, t, i, "", source, "").key for s in settings
+    wanted = {Job(s, task, name, t, i, "", source, "", reference).key for s in settings
               for task, name, source, _ in conds for t in teachers for i in range(trials)}
     rows = [r for k, r in done.items() if k in wanted]
-    summary = summarise(rows)
+    summary = summarise(rows, reference)
     return {"rows": rows, "summary": summary, "choice": choose(summary),
+            "reference": reference.label,
             "settings": [asdict(s) | {"label": s.label} for s in settings],
             "trials": trials, "teachers": teachers, "policy_steps": policy_steps,
             "seconds": time.perf_counter() - t0}
@@ -378,13 +387,19 @@ def table(result: dict[str, Any], speed: dict[str, float]) -> str:
             f"| {speed.get(s['setting'], float('nan')):.1f} | {'yes' if s['converged'] else 'no'} |")
     return "\n".join(lines)
 
-def write_report(out: Path, result: dict[str, Any], speed: dict[str, float]) -> str:
-    """Write ``out/report.md`` and ``out/results.json``; returns the report's text."""
-    head = (f"Reference: {REFERENCE.label}. Tolerance: success and ending agree in >= "
+def write_report(out: Path, result: dict[str, Any], speed: dict[str, float],
+                 check: dict[str, Any] | None = None) -> str:
+    """Write ``out/report.md`` and ``out/results.json``; returns the report's text. ``check`` is
+    a second study of the reference against a finer setting, tabled below the first."""
+    head = (f"Reference: {result['reference']}. Tolerance: success and ending agree in >= "
             f"{100 * OUTCOME_AGREEMENT:g} % of trials, median force RMS difference <= "
             f"{FORCE_TOLERANCE:.3f} N. Choice (cheapest converged): {result['choice']}; the "
             f"tasks' default: {Physics().label}.")
     text = head + "\n\n" + table(result, speed) + "\n"
+    if check is not None:
+        text += (f"\nThe reference against a finer setting, {check['reference']}, on the same "
+                 f"trials:\n\n{table(check, speed)}\n")
     (out / "report.md").write_text(text)
-    (out / "results.json").write_text(json.dumps({**result, "speed": speed}, indent=1))
+    (out / "results.json").write_text(json.dumps({**result, "speed": speed, "check": check},
+                                                 indent=1))
     return text
