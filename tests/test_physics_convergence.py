@@ -85,3 +85,21 @@ def test_a_terminated_trial_is_compared_with_the_reference_over_its_contact(tmp_
     assert all(r["ending"].startswith("terminated: ") for r in rows)
     assert rows[0]["rms_force"] is None  # the reference itself
     assert 0.0 <= rows[1]["rms_force"] < 10.0 and rows[1]["penetration"] > 0.0
+
+
+def test_the_floor_rule_accepts_what_matches_the_reference_s_own_agreement_with_a_finer_step():
+    ref = {"setting": "ref", "success_agreement": 1.0, "ending_agreement": 1.0,
+           "rms_force_median": 0.0, "cpu_per_sim_second": 4.0}
+    summary = [ref,
+               {**ref, "setting": "a", "success_agreement": 0.96, "ending_agreement": 0.95,
+                "rms_force_median": 0.1, "cpu_per_sim_second": 2.0},
+               {**ref, "setting": "b", "success_agreement": 0.96, "ending_agreement": 0.94,
+                "rms_force_median": 0.1, "cpu_per_sim_second": 1.0},
+               {**ref, "setting": "c", "success_agreement": 0.99, "ending_agreement": 0.99,
+                "rms_force_median": 0.5, "cpu_per_sim_second": 0.5}]
+    check = [{**ref, "setting": "finer"},
+             {**ref, "success_agreement": 0.97, "ending_agreement": 0.95}]
+    assert C.floor_choice(summary, check) == (pytest.approx(0.95), "a")
+    # a floor above the declared tolerance asks no more than the tolerance
+    check[1] = {**ref, "success_agreement": 0.99, "ending_agreement": 0.99}
+    assert C.floor_choice(summary, check) == (pytest.approx(0.99), "ref")

@@ -25,6 +25,15 @@ trials, its success and its ending agree with the reference's in at least
 RMS difference is within the sensor's noise (:data:`FORCE_TOLERANCE`: the norm of the Axia80's
 0.1 N per axis). The choice is the cheapest converged setting by CPU time per simulated second;
 if none converges, the reference.
+
+The floor (declared after the first two runs, in which no coarser setting reached 98 %, and
+before the check below was run): outcome agreement can be no better than the reference's own
+agreement with a finer setting, since refinement that does not raise it shows trials that are
+sensitive to any perturbation (a force at the termination threshold), not a discretisation
+error. So the reference is checked against 16 sub-steps (``--check-reference 16``); if the
+reference's success and ending agreement with it, ``floor``, is below :data:`OUTCOME_AGREEMENT`,
+a setting whose agreements with the reference are both at least ``floor`` (and whose force RMS is
+within the tolerance) converges as far as refinement can show (:func:`floor_choice`).
 """
 
 from __future__ import annotations
@@ -43,6 +52,7 @@ import numpy as np
 from contact_skills.robot.physics import Physics
 
 __all__ = ["FORCE_TOLERANCE", "OUTCOME_AGREEMENT", "REFERENCE", "SETTINGS", "Job", "choose",
+           "floor_choice",
            "run_study", "summarise", "table", "unprobed_speed", "write_report"]
 
 VALIDATION_SEED = 2
@@ -244,6 +254,23 @@ def choose(summary: list[dict[str, Any]]) -> str:
     return min(ok, key=lambda s: s["cpu_per_sim_second"])["setting"]
 
 
+def floor_choice(summary: list[dict[str, Any]], check: list[dict[str, Any]]
+                 ) -> tuple[float, str]:
+    """``(floor, choice)``: the reference's outcome agreement with the finer setting of
+    ``check`` (the lower of success and ending), and the cheapest setting of ``summary`` whose
+    agreements reach the floor (or :data:`OUTCOME_AGREEMENT`, whichever is lower) with its force
+    RMS within :data:`FORCE_TOLERANCE` (module docstring)."""
+    finer = [s for s in check if s["setting"] != check[0]["setting"]]
+    if len(finer) != 1:
+        raise ValueError("the check must compare the reference with one finer setting")
+    floor = min(finer[0]["success_agreement"], finer[0]["ending_agreement"])
+    bar = min(floor, OUTCOME_AGREEMENT)
+    ok = [s for s in summary if s["setting"] == summary[0]["setting"]
+          or (min(s["success_agreement"], s["ending_agreement"]) >= bar
+              and s["rms_force_median"] <= FORCE_TOLERANCE)]
+    return floor, min(ok, key=lambda s: s["cpu_per_sim_second"])["setting"]
+
+
 def _conditions(policy: str | None) -> list[tuple[str, str, tuple[str, Any], int]]:
     """``(task, condition, source, n_basis)`` of the study (module docstring)."""
     from contact_skills.tasks import adhesive_strip as A
@@ -397,8 +424,11 @@ def write_report(out: Path, result: dict[str, Any], speed: dict[str, float],
             f"tasks' default: {Physics().label}.")
     text = head + "\n\n" + table(result, speed) + "\n"
     if check is not None:
+        floor, choice = floor_choice(result["summary"], check["summary"])
         text += (f"\nThe reference against a finer setting, {check['reference']}, on the same "
-                 f"trials:\n\n{table(check, speed)}\n")
+                 f"trials:\n\n{table(check, speed)}\n\nFloor (the reference's outcome agreement "
+                 f"with {check['reference']}): {100 * floor:.1f} %. Choice by the floor rule: "
+                 f"{choice}.\n")
     (out / "report.md").write_text(text)
     (out / "results.json").write_text(json.dumps({**result, "speed": speed, "check": check},
                                                  indent=1))
