@@ -377,12 +377,13 @@ def unprobed_speed(out: Path, settings: Iterable[Physics], teacher: int) -> dict
     """Simulated seconds per CPU second of two trials per setting without the probe: the peg and
     the strip at the middle stiffness, the ``teacher``'s DMPs, trial 0, in this process."""
     from contact_skills.runtime import FixedStiffness, get_task
-    from contact_skills.runtime.trials import run_trial
+    from contact_skills.runtime.trials import compile_kernels, run_trial
     from contact_skills.tasks import adhesive_strip as A
     from contact_skills.tasks import peg_in_hole as P
 
     dmps = {P.NAME: _dmp_file(out, P.NAME, teacher, 100),
             A.NAME: _dmp_file(out, A.NAME, teacher, 500)}
+    compile_kernels([get_task(P.NAME), get_task(A.NAME)])  # numba's compilation is not a trial's
     speed = {}
     for s in settings:
         sim = cpu = 0.0
