@@ -103,7 +103,8 @@ class Job:
     @property
     def key(self) -> str:
         against = "" if self.reference == REFERENCE else f"{self.reference.label}>"
-        return f"{against}{self.setting.label}|{self.task}|{self.condition}|{self.teacher}|{self.trial}"
+        return (f"{against}{self.setting.label}|{self.task}|{self.condition}|{self.teacher}|"
+                f"{self.trial}")
 
     @property
     def trace_file(self) -> Path:
@@ -412,7 +413,8 @@ def table(result: dict[str, Any], speed: dict[str, float]) -> str:
             f"{s['rms_force_p90']:.3f} | {100 * s['peak_force_rel_median']:.1f} % "
             f"| {1e3 * s['penetration_median']:.3f} / {1e3 * s['penetration_max']:.3f} "
             f"| {s['errors']} ({s['reference_errors']}) | {100 * s['success_rate']:.0f} % "
-            f"| {speed.get(s['setting'], float('nan')):.1f} | {'yes' if s['converged'] else 'no'} |")
+            f"| {speed.get(s['setting'], float('nan')):.1f} "
+            f"| {'yes' if s['converged'] else 'no'} |")
     return "\n".join(lines)
 
 def write_report(out: Path, result: dict[str, Any], speed: dict[str, float],
