@@ -46,11 +46,11 @@ mechanics: the walls' normal force acts over the engaged depth of the tape's sid
 that resists pressing grows with that depth (as a shaft's press-in force grows with the engaged
 length, ``F = mu p pi d l``; e.g. Roloff/Matek, Maschinenelemente, press fits) until the whole
 thickness is engaged: ``F(x) = F_fit min(1, (e_0 + x) / t)`` at depth ``x``, with ``e_0`` =
-``lead_in`` and ``t`` the tape thickness. Each stage's friction is the law's mean over the stage, so
-``press_fit_stages = 1`` is a constant resistance, the earlier model. ``F_fit`` (``press_fit_per_length``
-= 0.4 N per mm of tape, 4 N a segment: a soft push-in profile; push-in seals are specified at a few
-tens of N per 100 mm) is the force that pushes it home. The segments touch only the ball (contact
-bits); the tape's bending between neighbours is not modelled (their end ramps, below, stand in for
+``lead_in`` and ``t`` the tape thickness. Each stage's friction is the law's mean over the stage,
+so ``press_fit_stages = 1`` is a constant resistance, the earlier model. ``F_fit``
+(``press_fit_per_length`` = 0.4 N per mm of tape, 4 N a segment: a soft push-in profile; push-in
+seals are specified at a few tens of N per 100 mm) is the force that pushes it home. The
+segments touch only the ball (contact bits); the tape's bending between neighbours is not modelled (their end ramps, below, stand in for
 the shape a seated segment makes up to an unpressed one). Mass 0.28 g a segment (10 x 10 x 2 mm of
 PVC, 1400 kg/m^3), ``segment_armature`` = 0.2 kg per stage: numerical, so that the stages' mass
 matrix stays well conditioned beside the arm's.
@@ -146,7 +146,8 @@ lands on the tape and a press-fit stage gives, a contact event of a few ms that 
 over the basis width): on the channel with the staged press fit, its stage ends at the
 contacts' 2 ms (``stage_timeconst``), the largest is 7.0 N (6.96), which sets 7 N (10 N while the
 stage ends were two time steps, whose force spikes reached 9.6 N; 12 N on the earlier crowned
-strip); ``tests/test_adhesive_strip.py`` checks the rule on the teachers. The position, orientation and moment elements are the paper's."""
+strip); ``tests/test_adhesive_strip.py`` checks the rule on the teachers. The position,
+orientation and moment elements are the paper's."""
 TEACHER_ARM = HumanArm(stiffness=1500.0, rot_stiffness=15.0)
 """The demonstrating person's arm while pressing the strip: co-contracted. A person pressing
 ~10 N down while following a curve stiffens the arm: endpoint stiffness rises several-fold with

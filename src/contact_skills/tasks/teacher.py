@@ -93,8 +93,8 @@ class HumanArm:
     rising (Perceptual and Motor Skills 61:847, 1985). Each change draws its own factor from the
     person's generator, with relative spread ``push_time_variation`` (about the between-subject
     spread of the two scaling factors above, 8 % and 12 %; a person's own trial-to-trial spread is
-    not given there), clipped to 0.6-1.5 as the speed factors are. A time of 0 is a step, the push of a plan without force
-    timing.
+    not given there), clipped to 0.6-1.5 as the speed factors are. A time of 0 is a step, the
+    push of a plan without force timing.
     """
 
     stiffness: float = 600.0  # N/m, translational endpoint stiffness
@@ -168,7 +168,7 @@ class GuidingPlan:
                 pieces.append(_hold(p1, q1, np.asarray(wp.push), wp.hold * scale, dt))
             p0, q0 = p1, q1
         pieces.append(_hold(p0, q0, np.zeros(3), settle, dt))
-        pos, vel, quat, omega, steps = (np.concatenate(x) for x in zip(*pieces))
+        pos, vel, quat, omega, steps = (np.concatenate(x) for x in zip(*pieces, strict=True))
         n = len(pos)
         tremor = _band_noise(n, dt, arm.tremor_band, arm.tremor_force, arm.tremor_moment, rng)
         push, changes = _ramp_push(steps, arm, rng, dt)
@@ -219,7 +219,7 @@ def _ramp_push(steps: np.ndarray, arm: HumanArm, rng: np.random.Generator,
     push = steps.copy()
     starts = np.flatnonzero(np.any(steps[1:] != steps[:-1], axis=1)) + 1
     changes = []
-    for k, end in zip(starts, [*starts[1:], len(steps)]):
+    for k, end in zip(starts, [*starts[1:], len(steps)], strict=True):
         before, after = push[k - 1], steps[k]
         nominal = (arm.push_rise_time if np.linalg.norm(after) > np.linalg.norm(before)
                    else arm.push_release_time)
