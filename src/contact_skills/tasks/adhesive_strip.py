@@ -49,11 +49,11 @@ thickness is engaged: ``F(x) = F_fit min(1, (e_0 + x) / t)`` at depth ``x``, wit
 ``lead_in`` and ``t`` the tape thickness. Each stage's friction is the law's mean over the stage,
 so ``press_fit_stages = 1`` is a constant resistance, the earlier model. ``F_fit``
 (``press_fit_per_length`` = 0.4 N per mm of tape, 4 N a segment: a soft push-in profile; push-in
-seals are specified at a few tens of N per 100 mm) is the force that pushes it home. The
-segments touch only the ball (contact bits); the tape's bending between neighbours is not modelled (their end ramps, below, stand in for
-the shape a seated segment makes up to an unpressed one). Mass 0.28 g a segment (10 x 10 x 2 mm of
-PVC, 1400 kg/m^3), ``segment_armature`` = 0.2 kg per stage: numerical, so that the stages' mass
-matrix stays well conditioned beside the arm's.
+seals are specified at a few tens of N per 100 mm) is the force that pushes it home. The segments
+touch only the ball (contact bits); the tape's bending between neighbours is not modelled (their
+end ramps, below, stand in for the shape a seated segment makes up to an unpressed one). Mass 0.28
+g a segment (10 x 10 x 2 mm of PVC, 1400 kg/m^3), ``segment_armature`` = 0.2 kg per stage:
+numerical, so that the stages' mass matrix stays well conditioned beside the arm's.
 
 The segment's shape (flat and channel): a box with the tape's top, and at each end a cylinder
 across the strip of ``ramp_radius`` = 13 mm whose top meets the box's (the crown's radius, so
