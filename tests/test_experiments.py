@@ -242,7 +242,7 @@ def test_report_judges_sac_against_the_searched_baselines(tmp_path):
                    {100: 0.9, 1000: 0.8, 10_000: 0.5})
     const, sched = "best constant K1200,25", "schedule K=(2000, 40) -> (600, 13) at 5 N"
     strip = [_cond("adhesive-strip", m, k, 10, off) for off, ks in ((0.0, (8, 9)), (0.001, (9, 7)))
-             for m, k in zip((const, sched), ks)]
+             for m, k in zip((const, sched), ks, strict=True)]
     peg = [_cond("peg-in-hole", m, 10, 10, 0.0, n_basis=100) for m in ("K600,13", const, sched)]
     res["baselines"] = {
         "adhesive-strip": {"n_basis": 500, "rows": strip, "searches": {
@@ -269,7 +269,7 @@ def test_report_puts_peg_sac_beside_its_baselines_and_tabulates_the_ablation(tmp
     const, sched = "best constant K1200,25", "schedule K=(2000, 40) -> (600, 13) at 5 N"
     peg = [_cond("peg-in-hole", m, k, 10, off, n_basis=100)
            for off, ks in ((0.0, (10, 9, 9)), (0.002, (2, 4, 3)))
-           for m, k in zip(("K600,13", const, sched), ks)]
+           for m, k in zip(("K600,13", const, sched), ks, strict=True)]
     peg_sac = [_cond("peg-in-hole", "SAC", k, 10, off, n_basis=100)
                for off, k in ((0.0, 10), (0.002, 6))]
     ranged = "SAC trained at 0-3 mm"

@@ -19,7 +19,7 @@ EDGE_V = [np.zeros(3), np.array([1e-10, 0, 0]), np.array([np.pi / 2, 0, 0])]
 @pytest.mark.parametrize("impl", ["jit", "py"])
 def test_binary_kernels(impl):
     mul = K.qmul if impl == "jit" else K.qmul.py_func
-    for a, b in zip(QS, QS[::-1]):
+    for a, b in zip(QS, QS[::-1], strict=True):
         assert np.allclose(mul(a, b), S.quat_mul(a, b), atol=1e-15)
 
 
@@ -32,7 +32,7 @@ def test_unary_kernels(impl):
         assert np.allclose(get(K.qnormalize)(2.0 * q), q)
     for v in [*VS, *EDGE_V]:
         assert np.allclose(get(K.qexp)(v), S.quat_exp(v), atol=1e-15)
-    for q, v in zip(QS, VS):
+    for q, v in zip(QS, VS, strict=True):
         assert np.allclose(get(K.qrotate)(q, v), S.quat_rotate(q, v), atol=1e-14)
 
 

@@ -58,9 +58,9 @@ def test_fr3_differs_from_the_panda_where_the_docs_say_and_only_there():
     assert FR3.max_translational_velocity > PANDA.max_translational_velocity
     assert FR3.max_translational_acceleration < PANDA.max_translational_acceleration
     assert FR3.max_rotational_jerk < PANDA.max_rotational_jerk
-    order = [np.sign(f - p) for f, p in zip(FR3.ddq_max, PANDA.ddq_max)]
+    order = [np.sign(f - p) for f, p in zip(FR3.ddq_max, PANDA.ddq_max, strict=True)]
     assert order == [-1, 1, 0, -1, -1, -1, -1]
-    assert [np.sign(f - p) for f, p in zip(FR3.dddq_max, PANDA.dddq_max)] == order
+    assert [np.sign(f - p) for f, p in zip(FR3.dddq_max, PANDA.dddq_max, strict=True)] == order
 
 
 def test_limit_spec_for_the_panda_is_the_default():

@@ -305,7 +305,7 @@ def test_the_panda_guides_in_libfrankas_torque_loop_and_brakes_to_rest():
     robot.guide(lambda s: steps.append(s.joint_vel[0]) or len(steps) < 400)
     fake = robot._robot
     assert ("torque", (True, 100.0)) in fake.calls and robot.error is None
-    dq, tau = zip(*fake.torques)
+    dq, tau = zip(*fake.torques, strict=True)
     # the first torque continues the robot's desired one, and the law takes over smoothly
     np.testing.assert_allclose(tau[0], fake.tau_d, atol=1e-12)
     assert np.max(np.abs(np.diff(np.array(tau[:150]), axis=0))) < 0.05

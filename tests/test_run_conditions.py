@@ -83,7 +83,7 @@ def test_a_batch_of_conditions_is_the_serial_run(tmp_path):
                                       progress=lambda *a: seen.append(a))
         wall = time.perf_counter() - t0
     assert [r["ran"] for r in together] == [r["ran"] for r in one_by_one] == [2, 2, 0, 2]
-    for a, b in zip(one_by_one, together):
+    for a, b in zip(one_by_one, together, strict=True):
         assert {k: v for k, v in a.items() if k not in ("episode_ids", "seconds")} == {
             k: v for k, v in b.items() if k not in ("episode_ids", "seconds")}
         assert _episodes(serial, a) == _episodes(batch, b)

@@ -177,7 +177,7 @@ def _search(task: Task, dmp: ContactDMP, candidates: Sequence[StiffnessSource],
                            for s in candidates], workers=workers, keep_records=keep_records,
                           on_result=None if on_result is None else lambda _, r: on_result(r))
     cells = [{**_counts(s.label, vseed, rs), "params": params(s)}
-             for s, rs in zip(candidates, runs)]
+             for s, rs in zip(candidates, runs, strict=True)]
     best = min(range(len(cells)), key=lambda i: (-cells[i]["successes"], softness(candidates[i])))
     return {"task": task.name, "test_seed": int(seed), "validation_seed": vseed,
             "trials": indices, "cells": cells, "best": best, "source": candidates[best]}

@@ -159,7 +159,8 @@ class DoctorReport:
     :class:`~contact_skills.robot.franka_host.HostSetup`)."""
 
     def to_dict(self) -> dict[str, Any]:
-        checks = [{**asdict(c), "required": r} for c, r in zip(self.checks, self.required)]
+        checks = [{**asdict(c), "required": r}
+                  for c, r in zip(self.checks, self.required, strict=True)]
         return {"fit": self.fit, "verdict": self.verdict, "checks": checks,
                 "timing": self.timing, "ft_stream": self.ft_stream,
                 "realtime": asdict(self.realtime), "load_average": list(self.load_average),
@@ -224,7 +225,7 @@ def diagnose(robot: Any, seconds: float = 10.0, *, require_realtime: bool = True
                Check("realtime_priority", float(rt.realtime_priority), 1.0, rt.realtime_priority,
                      rt.priority_message)]
     required += [require_realtime] * 2
-    failed = [c.name for c, r in zip(checks, required) if r and not c.ok]
+    failed = [c.name for c, r in zip(checks, required, strict=True) if r and not c.ok]
     verdict = ("fit for 1 kHz control" if not failed
                else "not fit for 1 kHz control: " + ", ".join(failed))
     if ratio < MIN_REAL_TIME_RATIO:

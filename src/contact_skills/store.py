@@ -737,10 +737,10 @@ class Store:
         rows = self._conn.execute(
             "SELECT step, episode, ret, success, length FROM learning_curve WHERE run_id = ? "
             "ORDER BY step, episode", (run_id,)).fetchall()
-        cols = list(zip(*rows)) if rows else [(), (), (), (), ()]
+        cols = list(zip(*rows, strict=True)) if rows else [(), (), (), (), ()]
         names = ("step", "episode", "ret", "success", "length")
         types = (np.int64, np.int64, np.float64, bool, np.int64)
-        return {n: np.array(c, dtype=ty) for n, c, ty in zip(names, cols, types)}
+        return {n: np.array(c, dtype=ty) for n, c, ty in zip(names, cols, types, strict=True)}
 
 
 def _sample_rows(demo_id: int, data: np.ndarray) -> Iterator[tuple]:

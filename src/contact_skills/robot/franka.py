@@ -145,7 +145,8 @@ class CollisionBehavior:
         for name, upper in (("lower_torque", self.upper_torque), ("lower_force", self.upper_force)):
             lower = getattr(self, name)
             lower = tuple(x / 2 for x in upper) if lower is None else tuple(lower)
-            if len(lower) != len(upper) or any(lo > hi for lo, hi in zip(lower, upper)):
+            if len(lower) != len(upper) or any(lo > hi
+                                               for lo, hi in zip(lower, upper, strict=True)):
                 raise ValueError(f"{name} must have {len(upper)} values below the upper ones")
             object.__setattr__(self, name, lower)
 
@@ -170,7 +171,7 @@ class Guard:
         if (self.box_min is None) != (self.box_max is None):
             raise ValueError("give both corners of the workspace box, or neither")
         if self.box_min is not None and any(
-                not lo < hi for lo, hi in zip(self.box_min, self.box_max)):  # type: ignore[arg-type]
+                not lo < hi for lo, hi in zip(self.box_min, self.box_max, strict=False)):  # type: ignore[arg-type]
             raise ValueError(f"empty workspace box {self.box_min}..{self.box_max}")
         if not self.max_force > 0:
             raise ValueError("max_force must be positive")

@@ -59,7 +59,7 @@ class FrankaLimits:
             v = getattr(self, f.name)
             if isinstance(v, tuple) and len(v) != 7:
                 raise ValueError(f"{f.name} needs one value per joint (7), got {len(v)}")
-        if any(lo >= hi for lo, hi in zip(self.q_min, self.q_max)):
+        if any(lo >= hi for lo, hi in zip(self.q_min, self.q_max, strict=True)):
             raise ValueError("q_min must be below q_max for every joint")
 
 

@@ -170,6 +170,6 @@ class FakeRDTServer:
         if self.sequence in self.drop:
             return
         raw = self._counts(self.sequence)
-        counts = tuple(int(c) - b for c, b in zip(raw, self._bias))
+        counts = tuple(int(c) - b for c, b in zip(raw, self._bias, strict=True))
         self._sock.sendto(pack_record(self.sequence, self.sequence, self.status, counts),
                           self._client)
