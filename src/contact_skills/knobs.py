@@ -124,9 +124,10 @@ KNOBS: tuple[Knob, ...] = (
          "teacher", "push_times", (PEG, STRIP), ("x0", "x0.5", "x1", "x2"), "x1",
          "HumanArm.push_rise_time / push_release_time (Mathern et al. 2018)"),
     Knob("substeps", "MuJoCo steps per 1 ms control cycle (implicitfast)", "physics",
-         "n_substeps", (PEG, STRIP), (2, 4, 8), 4,
-         "the tasks' N_SUBSTEPS: a 2 ms contact time constant over several steps "
-         "(bench/convergence.py measures the agreement)"),
+         "n_substeps", (PEG, STRIP), (4, 8, 16), 8,
+         "the timestep convergence study (bench/convergence.py, "
+         "docs/results/2026-12-24-timestep-convergence.md): the cheapest setting within its "
+         "declared tolerance"),
     Knob("force_threshold", "strip: termination force threshold e_term,F (N)", "termination",
          "force", (STRIP,), (3.0, 7.0, 10.0, 15.0), 7.0,
          "adhesive_strip.TERMINATION (the demonstrations' own replays must pass)"),

@@ -40,7 +40,7 @@ class Physics:
         1e-8).
     """
 
-    n_substeps: int = 4
+    n_substeps: int = 8
     integrator: str = "implicitfast"
     iterations: int = 100
     tolerance: float = 1e-8

@@ -76,7 +76,7 @@ Geometry, materials and why (chosen from real parts, before any trial was run)
 - Contacts: polymer against steel is as stiff at this scale as the peg's PLA (Hertz for a 5 mm
   ball, E about 0.5 GPa: tens of um at 12 N), so the peg's reasoning carries over:
   ``solref = (0.002, 1)``, the ``solimp`` ramp over the first 0.1 mm (Hunt-Crossley-like onset),
-  and ``N_SUBSTEPS = 4`` physics steps of 0.25 ms per control cycle. The channel bottom (joint
+  and ``N_SUBSTEPS = 8`` physics steps of 0.125 ms per control cycle. The channel bottom (joint
   limit) uses the same time constant, and so do the press fit's stage ends and its Coulomb
   friction (``stage_timeconst`` = 2 ms, the tape's bulk against the channel, full impedance from
   the start). These were "the stiffest limit the integrator takes", two time steps
@@ -124,8 +124,8 @@ __all__ = ["HIGH", "LIMITS", "LOW", "MIDDLE", "NAME", "N_SUBSTEPS", "STIFFNESS",
            "segment_joint_names", "start_pose"]
 
 NAME = "adhesive-strip"
-N_SUBSTEPS = 4
-"""Physics steps per 1 ms control cycle (0.25 ms each), as the peg-in-hole (module docstring)."""
+N_SUBSTEPS = 8
+"""Physics steps per 1 ms control cycle (0.125 ms each), as the peg-in-hole (module docstring)."""
 LOW = (50.0,) * 3 + (0.5,) * 3
 MIDDLE = (605.0,) * 3 + (13.0,) * 3
 HIGH = (2000.0,) * 3 + (40.0,) * 3

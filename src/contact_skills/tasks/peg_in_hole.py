@@ -51,8 +51,11 @@ Geometry and why
   0.1 mm (the roughness of printed layers). A 17 N press then penetrates about 20 um, far below
   the 0.25 mm clearance
   (MuJoCo's default penetrates about 1 mm). To resolve a 2 ms contact the physics runs
-  ``N_SUBSTEPS = 4`` steps of 0.25 ms per 1 ms control cycle (MuJoCo needs the time constant to
-  span several steps; at one 1 ms step an impact is absorbed in a single step, an impulse).
+  ``N_SUBSTEPS = 8`` steps of 0.125 ms per 1 ms control cycle (MuJoCo needs the time constant to
+  span several steps; at one 1 ms step an impact is absorbed in a single step, an impulse). The
+  count is the timestep convergence study's choice (``bench/convergence.py``, issue 26; the
+  knob ``substeps``): the cheapest setting whose trials' outcomes agree with the next finer
+  one's in at least 98 % of them; 4 steps of 0.25 ms, the earlier count, agreed in 95 %.
   Friction 0.3 nominal.
 Frames: the hole frame has its origin at the centre of the hole's top opening, z up, in the robot
 base frame ``O`` at ``hole_position``.
@@ -85,8 +88,8 @@ __all__ = ["COLLISION_MODELS", "NAME", "N_SUBSTEPS", "PEG_FACETS", "SINGLE_MESH"
            "insertion_depth", "is_success", "peg_vertices", "sample_trial", "start_pose"]
 
 NAME = "peg-in-hole"
-N_SUBSTEPS = 4
-"""Physics steps per 1 ms control cycle (0.25 ms each), see the module docstring."""
+N_SUBSTEPS = 8
+"""Physics steps per 1 ms control cycle (0.125 ms each), see the module docstring."""
 STIFFNESS = (600.0,) * 3 + (13.0,) * 3
 """The paper's peg-in-hole stiffness ``K^p = 600`` N/m, ``K^o = 13`` Nm/rad."""
 TERMINATION = TerminationRule(force=math.inf, moment=math.inf)
