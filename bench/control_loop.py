@@ -1,6 +1,9 @@
 """Bench: the full 1 kHz control stack in contact, against bare ``mj_step`` of the same scene.
 
-Run from the repository root:  python bench/control_loop.py [--n 5000] [--repeats 5] [--no-limits] [--json]
+Run from the repository root:
+
+    python bench/control_loop.py [--n 5000] [--repeats 5] [--no-limits] [--json]
+
 (about 50 s). Prints each figure, its target and the ratios, then the peg scene's sectored
 collision model against the single mesh before it (cycles/s of each and the ratio, in free space
 and in contact); exits non-zero if a target is missed.
@@ -369,7 +372,8 @@ def main(argv: list[str] | None = None) -> dict:
         for s in scenes:
             us = s["us_per_cycle"]
             print(f"\n{s['scene']} ({s['n_substeps']} physics step(s) per cycle): "
-                  f"{s['contacts']} contacts, moved {s['pressed_mm']:.2f} mm, F = {s['force_N']:.1f} N "
+                  f"{s['contacts']} contacts, moved {s['pressed_mm']:.2f} mm, "
+                  f"F = {s['force_N']:.1f} N "
                   f"(after the timing {s['force_after_N']:.1f} N), error: {s['error']}")
             print(f"  full stack (Execution.run):      {s['full_cycles_per_s']:9,} cycles/s  "
                   f"target >= {TARGET_RATE:,.0f}  {'ok' if s['meets_rate'] else 'MISSED'}")

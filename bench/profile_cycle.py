@@ -206,7 +206,8 @@ def bench(n: int, repeats: int, scene: str = CL.NEW) -> dict:
                            CL.P.STIFFNESS, termination=CL.P.TERMINATION)
     ctrl_log = np.empty((n, m.nu))
     best = dict.fromkeys(("full", "full, sensors in every sub-step",
-                          "full, facing wedge-wall pairs only (not committed)", "profiled", "bare", "bare held", "bare held, no contacts",
+                          "full, facing wedge-wall pairs only (not committed)", "profiled",
+                          "bare", "bare held", "bare held, no contacts",
                           "loop"), np.inf)
     runs: dict[str, list[float]] = {k: [] for k in best}
     parts = np.zeros((repeats, n, len(PARTS)))

@@ -31,18 +31,18 @@ Four measurements in one run, on the same machine state:
   200-step episodes, no physics), each in a fresh interpreter so that its thread settings hold:
   Stable-Baselines3 on one torch thread (the ceiling of any SB3 training here: the environment
   costs nothing), sb3-contrib's CrossQ with the same networks and ``ent_coef`` (``crossq`` in
-  ``--algos``; CrossQ's defaults otherwise), and, where an interpreter with ``sbx-rl`` is found (this one, or
-  ``--sbx-python``), SBX's JAX SAC on one and on two XLA threads, with one gradient step per step
-  and with 8 gradient steps every 8 steps (the same updates per transition, fused into one
-  compiled call);
+  ``--algos``; CrossQ's defaults otherwise), and, where an interpreter with ``sbx-rl`` is found
+  (this one, or ``--sbx-python``), SBX's JAX SAC on one and on two XLA threads, with one gradient
+  step per step and with 8 gradient steps every 8 steps (the same updates per transition, fused into
+  one compiled call);
 - ``train``: :func:`contact_skills.rl.train.train` for ``--train-steps`` steps (a temporary run
   directory, checkpoints every 1,000 steps): the environment in a subprocess with the gradient
   steps overlapped with its simulation (1 torch thread, the default, and 2), two environments in
   subprocesses with two gradient steps per vector step (the same updates per transition), and
-  the environment in this process (no overlap, 1 and 2 torch threads). Rate = steps between the first
-  and the last checkpoint over their time (start-up, subprocess launch and the first 100 random
-  steps excluded). Each configuration runs for each learner of ``--algos``, one after another,
-  or with ``--together`` all learners of a configuration at the same time (each in its own
+  the environment in this process (no overlap, 1 and 2 torch threads). Rate = steps between the
+  first and the last checkpoint over their time (start-up, subprocess launch and the first 100
+  random steps excluded). Each configuration runs for each learner of ``--algos``, one after
+  another, or with ``--together`` all learners of a configuration at the same time (each in its own
   interpreter: the same machine state for all, each slower than alone; the ratio counts).
 
 Learning curves (``--curves``, instead of the above): for each learner and each of
@@ -381,7 +381,8 @@ def curve_task(task: str, algo: str, seed: int, steps: int, success: float,
     with tempfile.TemporaryDirectory() as run_dir:
         train(task, steps=steps, seed=seed, run_dir=run_dir, checkpoint_every=steps,
               env_kwargs={"policy_period": policy_period}, progress=progress, algo=algo)
-    hit = next(((s, t) for (s, t, r), n in zip(curve, range(1, len(curve) + 1))
+    hit = next(((s, t)
+                for (s, t, r), n in zip(curve, range(1, len(curve) + 1), strict=True)
                 if n >= 10 and r >= success), None)
     return {"algo": algo, "seed": seed, "curve": curve, "threshold": success,
             "steps_to_success": None if hit is None else hit[0],

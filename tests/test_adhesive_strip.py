@@ -274,7 +274,8 @@ def test_judge_reads_the_seating_from_the_scene():
     stopped = TASK.judge(_record_at(on_strip.p, Outcome.TERMINATED), seated, sample)
     assert not stopped.success and stopped.measurements["task_done"]
     # half pressed: not seated
-    half = TASK.judge(on_strip, _Scene(np.full(stages, -PAR.seat_travel / 2 / PAR.press_fit_stages)),
+    half = TASK.judge(on_strip,
+                      _Scene(np.full(stages, -PAR.seat_travel / 2 / PAR.press_fit_stages)),
                       sample)
     assert not half.success and half.reason == "not all segments seated"
     np.testing.assert_allclose(half.measurements["seating"], 0.5)
@@ -289,8 +290,8 @@ def test_judge_reads_the_seating_from_the_scene():
 def test_offset_moves_the_reference_toward_the_end_clamp(dmp):
     ref = dmp.rollout()
     moved = shifted(ref, (0.0, 1e-3, 0.0))
-    np.testing.assert_allclose(moved.positions - ref.positions, np.tile([0, 1e-3, 0], (len(ref), 1)),
-                               atol=1e-15)
+    np.testing.assert_allclose(moved.positions - ref.positions,
+                               np.tile([0, 1e-3, 0], (len(ref), 1)), atol=1e-15)
     (cx, cy), t = A.centreline(PAR, PAR.channel_length - PAR.clamp_length)  # end clamp face
     end = np.argmax(ref.positions[:, 1])
     gap = [np.dot([cx - p[0], cy - p[1]], t) for p in (ref.positions[end], moved.positions[end])]

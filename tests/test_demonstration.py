@@ -148,7 +148,8 @@ def test_quaternion_sign_flips_are_repaired(tmp_path):
     ("t,x,y,z,qw,qx,qy,fx,fy,fz,mx,my,mz", ["missing column(s) qz"]),
     ("t,x,y,z,qw,qx,qy,qz,fx,fy,fz,mx,my,mz,extra", ["unexpected column(s) extra"]),
     ("t,x,y,z,qw,qx,qy,qz,fx,fy,fz,mx,my,my", ["duplicate column(s) my"]),
-    ("time,x,y,z,qw,qx,qy,qz,fx,fy,fz,mx,my,mz", ["missing column(s) t", "unexpected column(s) time"]),
+    ("time,x,y,z,qw,qx,qy,qz,fx,fy,fz,mx,my,mz",
+     ["missing column(s) t", "unexpected column(s) time"]),
 ])
 def test_wrong_header(tmp_path, header, words):
     n = len(header.split(","))
@@ -214,9 +215,11 @@ def test_jitter_is_resampled_to_the_nominal_rate(tmp_path):
     t = demo.t + rng.uniform(-2e-4, 2e-4, len(demo))
     t[0] = 0.0
     # the recorded samples are the true signal at the jittered times
-    truth = lambda tt: np.column_stack([0.4 + 0.1 * tt, 0.01 * np.sin(5 * tt), 0.3 - 0.05 * tt])
+    def truth(tt):
+        return np.column_stack([0.4 + 0.1 * tt, 0.01 * np.sin(5 * tt), 0.3 - 0.05 * tt])
+
     for r, ti, pi, qi in zip(rows, t, truth(t), quat_from_rotvec(
-            np.column_stack([0.3 * t, 0.1 * np.ones(len(t)), -0.2 * t]))):
+            np.column_stack([0.3 * t, 0.1 * np.ones(len(t)), -0.2 * t])), strict=True):
         r[0], r[1:4], r[4:8] = float(ti), pi.tolist(), qi.tolist()
     back = Demonstration.from_csv(write(tmp_path / "jit.csv", rows))
     assert back.sample_rate == 1000.0 and back.meta["resampled"]
@@ -286,6 +289,6 @@ def test_constructor_is_idempotent_and_clears_negative_zero():
     w = demo.wrenches.copy()
     w[0, 0] = -0.0
     d = Demonstration(demo.t, demo.positions, demo.quaternions, w)
-    assert np.signbit(d.wrenches[0, 0]) == False
+    assert not np.signbit(d.wrenches[0, 0])
     again = Demonstration(d.t, d.positions, d.quaternions, d.wrenches)
     assert_same(d, again)

@@ -1,4 +1,5 @@
-"""The 1 kHz execution loop (runtime/execution.py): outcomes, gain slewing, damping, wrench filter, inputs.
+"""The 1 kHz execution loop (runtime/execution.py): outcomes, gain slewing, damping, wrench filter,
+inputs.
 
 Scene: the Panda with a 20 mm ball tool over a box plate, one 1 ms physics step per cycle, the
 real FCI limit checker, seeded F/T noise. References are built directly (minimum-jerk motions).

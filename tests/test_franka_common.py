@@ -1,4 +1,5 @@
-"""What the libfranka backends share, without a robot: errors, frames, wrench sources, guard, log."""
+"""What the libfranka backends share, without a robot: errors, frames, wrench sources, guard,
+log."""
 
 from __future__ import annotations
 

@@ -105,7 +105,8 @@ class FakeRobot:
             self.sent.append(T)
             if np.linalg.norm(T[:3, 3] - last[:3, 3]) > 1e-3:
                 self.mode = "reflex"
-                self.errors = SimpleNamespace(cartesian_motion_generator_velocity_discontinuity=True)
+                self.errors = SimpleNamespace(
+                    cartesian_motion_generator_velocity_discontinuity=True)
                 raise RuntimeError(REFLEX)
             last = T
             self.O_T_F = T @ np.linalg.inv(F_T_EE)

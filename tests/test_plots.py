@@ -38,8 +38,8 @@ def test_demonstration_figures(tmp_path):
 @pytest.mark.parametrize("episodes", [0, 1, 30])
 def test_learning_curve(tmp_path, episodes):
     rng = np.random.default_rng(1)
-    curve = {"step": np.cumsum(rng.integers(500, 700, episodes)), "ret": rng.normal(0, 50, episodes),
-             "success": rng.random(episodes) < 0.5}
+    curve = {"step": np.cumsum(rng.integers(500, 700, episodes)),
+             "ret": rng.normal(0, 50, episodes), "success": rng.random(episodes) < 0.5}
     _ok(plots.plot_learning_curve(curve, tmp_path / "curve.png"))
 
 
@@ -47,7 +47,8 @@ def test_learning_curve(tmp_path, episodes):
 def test_learning_curves_across_seeds(tmp_path, episodes):
     rng = np.random.default_rng(2)
     curves = {seed: {"step": np.cumsum(rng.integers(500, 700, n)), "ret": rng.normal(0, 50, n),
-                     "success": rng.random(n) < 0.5} for seed, n in zip((1, 11), episodes)}
+                     "success": rng.random(n) < 0.5}
+              for seed, n in zip((1, 11), episodes, strict=True)}
     _ok(plots.plot_learning_curves(curves, tmp_path / "curves.png"))
 
 

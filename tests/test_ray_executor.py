@@ -224,7 +224,7 @@ def test_trials_on_the_cluster_are_the_process_pool_s_bit_for_bit(dmp, pool, clu
     on_ray = run_trials(TASK, dmp, PAPER, TRIALS, seed=5, workers=executor,
                         on_result=lambda r: seen.append(r.trial))
     assert [r.trial for r in on_ray] == TRIALS and sorted(seen) == TRIALS
-    for a, b in zip(pool, on_ray):
+    for a, b in zip(pool, on_ray, strict=True):
         assert_identical(a, b)
         assert b.record.p.flags.writeable  # an ordinary array, not a view into Ray's store
     assert pool[0].record.p.tobytes() != pool[1].record.p.tobytes()  # the trials differ
@@ -351,7 +351,7 @@ def test_execute_on_the_cluster_stores_the_episodes_a_local_run_stores(cluster, 
         local, ray_ = ([store.get_episode(i, with_arrays=False) for i in runs[k]["episode_ids"]]
                        for k in ("local", "ray"))
     assert [e.trial for e in ray_] == [0, 1]
-    for a, b in zip(local, ray_):
+    for a, b in zip(local, ray_, strict=True):
         assert a.id != b.id and a.record_hash == b.record_hash  # the full 1 kHz arrays' hash
         assert (a.outcome, a.reason, a.success) == (b.outcome, b.reason, b.success)
 
@@ -408,14 +408,14 @@ def test_train_seeds_run_as_ray_tasks_and_register_in_the_store(cluster, tmp_pat
         "seed2", "seed4"]
     with Store(db) as store:
         stored = {r["id"]: r for r in store.list_training_runs()}
-        for seed, r in zip([4, 2], runs):
+        for seed, r in zip([4, 2], runs, strict=True):
             assert r.steps == 30 and r.checkpoint.exists()
             assert stored[r.run_id]["config"]["seed"] == seed
             assert stored[r.run_id]["status"] == "finished"
             assert store.latest_checkpoint(r.run_id)["step"] == 30
 
 
-# --- reproduce's SAC trainings as Ray tasks --------------------------------------------------------
+# --- reproduce's SAC trainings as Ray tasks -------------------------------------------------
 
 SAC = Settings.quick_mode(demo_seeds=(0,), sac_steps=150, sac_seeds=(1, 11))
 """Two strip trainings of 150 steps (one episode, 50 learning steps), seeds 1 and 11; seed 1's

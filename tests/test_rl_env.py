@@ -170,7 +170,8 @@ def test_task_completion_pays_kappa_only_for_a_success(peg_dmp):
     assert paper[-1] - task[-1] == pytest.approx(150.0)
 
 
-@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=4, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(actions=st.lists(st.lists(st.floats(-1.0, 1.0), min_size=6, max_size=6),
                         min_size=3, max_size=12),
        mode=st.sampled_from(["cycle", "policy"]))

@@ -70,7 +70,8 @@ def test_orientation_error_at_the_singularity_is_two_pi():
 
 
 def test_force_and_moment_terms():
-    # force error (1, 2, 2) N: |.| = 3 N -> 0.5 (1 - 1 / sqrt 3); moment (0, 0, 2) Nm -> 0.5 (1 - 2 / sqrt 3)
+    # force error (1, 2, 2) N: |.| = 3 N -> 0.5 (1 - 1 / sqrt 3);
+    # moment (0, 0, 2) Nm -> 0.5 (1 - 2 / sqrt 3)
     w = np.array([1.0, 2.0, 2.0, 0.0, 0.0, 2.0])
     w_d = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
     t = reward_terms([0, 0, 0], Q0, w + 5.0 * np.r_[0, 0, 0, 1, 0, 0], [0, 0, 0], Q0,

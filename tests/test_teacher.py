@@ -11,8 +11,8 @@ import pytest
 from recordings import recorded
 
 from contact_skills.demos import make_demonstration
-from contact_skills.tasks import peg_in_hole as P
 from contact_skills.profiles import minimum_jerk
+from contact_skills.tasks import peg_in_hole as P
 from contact_skills.tasks.teacher import GuidingPlan, HumanArm, Waypoint
 
 DT = 1e-3

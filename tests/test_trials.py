@@ -1,4 +1,5 @@
-"""The trial runner (runtime/trials.py): per-(seed, trial) determinism, worker independence, helpers.
+"""The trial runner (runtime/trials.py): per-(seed, trial) determinism, worker independence,
+helpers.
 
 The DMP is a 100-basis fit of a teacher demonstration of peg-in-hole (the simulated person
 hand-guiding the simulated robot), recorded once per module (~2.5 s).
@@ -72,7 +73,7 @@ def test_results_do_not_depend_on_the_number_of_workers(dmp):
     parallel = run_trials(TASK, dmp, PAPER, [4, 3], seed=7, workers=2, on_result=seen.append)
     assert [r.trial for r in serial] == [r.trial for r in parallel] == [3, 4]
     assert sorted(r.trial for r in seen) == [3, 4]
-    for a, b in zip(serial, parallel):
+    for a, b in zip(serial, parallel, strict=True):
         assert a.seed == 7
         assert_same_result(a, b)
     assert serial[0].record.p.tobytes() != serial[1].record.p.tobytes()
@@ -80,7 +81,7 @@ def test_results_do_not_depend_on_the_number_of_workers(dmp):
     for executor in (SerialExecutor(), ProcessExecutor(2)):
         again = run_trials(TASK, dmp, PAPER, range(3, 5), seed=7, workers=executor)
         assert [r.trial for r in again] == [3, 4]
-        for a, b in zip(serial, again):
+        for a, b in zip(serial, again, strict=True):
             assert_same_result(a, b)
 
 

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from contact_skills.hardware import load_bias, parse_ft
+from contact_skills.robot.panda import PANDA_Q_REST
 from contact_skills.robot.wrench_calibration import (
     MAX_REST_SPEED,
     POSE_OFFSETS_DEG,
@@ -21,7 +22,6 @@ from contact_skills.robot.wrench_calibration import (
     joint_travel,
     load_wrench_bias,
 )
-from contact_skills.robot.panda import PANDA_Q_REST
 from contact_skills.robot.wrench_source import RobotWrench, robot_wrench_in_tcp
 from contact_skills.spatial import quat_mul, quat_rotate
 

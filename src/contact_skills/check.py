@@ -345,7 +345,8 @@ def check_dmp(dmp: ContactDMP, task: str | Task, stiffness: ArrayLike | None = N
     if limit_rate or cutoff_frequency < K_MAX_CUTOFF_FREQUENCY:
         p, q = received_poses(p, q, limit_rate=limit_rate, cutoff_frequency=cutoff_frequency,
                               robot=robot)
-        words += (f"; through libfranka's command path (rate limiter {'on' if limit_rate else 'off'}"
+        words += ("; through libfranka's command path "
+                  f"(rate limiter {'on' if limit_rate else 'off'}"
                   f", low-pass {cutoff_frequency:g} Hz)")
     t = np.asarray(ref.t, float)
     try:
@@ -365,7 +366,7 @@ def check_dmp(dmp: ContactDMP, task: str | Task, stiffness: ArrayLike | None = N
         ks_arr = np.array(ks)
         starts = np.flatnonzero(np.diff(ks_arr, prepend=-2) > 1)
         ends = np.append(starts[1:], len(ks_arr))
-        for s, e in zip(starts, ends):
+        for s, e in zip(starts, ends, strict=True):
             vals = [_value(name, int(k), rates, spec) for k in ks_arr[s:e]]
             peak = max(vals, key=lambda vl: vl[0] / vl[1] if vl[1] else vl[0])
             violations.append((float(t[ks_arr[s]]), name, peak[0], peak[1]))

@@ -29,7 +29,8 @@ if TYPE_CHECKING:
 
 __all__ = ["app"]
 
-DEFAULT_DB = Path("contact-skills.db")  # the same as contact_skills.store.DEFAULT_DB (a test pins it)
+# the same as contact_skills.store.DEFAULT_DB (a test pins it)
+DEFAULT_DB = Path("contact-skills.db")
 EXAMPLE_BASIS = (100, 1_000, 10_000)
 
 
@@ -211,8 +212,8 @@ def _open(db: Path, *, create: bool = False) -> Store:
 
 @app.command("import")
 def import_(
-    file: Annotated[Path, typer.Argument(help="CSV with header t,x,y,z,qw,qx,qy,qz,fx,fy,fz,mx,my,mz.",
-                                         dir_okay=False)],
+    file: Annotated[Path, typer.Argument(
+        help="CSV with header t,x,y,z,qw,qx,qy,qz,fx,fy,fz,mx,my,mz.", dir_okay=False)],
     task: Annotated[str, typer.Option(help="Task name, e.g. peg_in_hole.")] = "unknown",
     sample_rate: Annotated[float | None, typer.Option(
         help="Nominal sample rate in Hz; default: estimated from the time column.")] = None,
@@ -338,7 +339,8 @@ def list_(db: Db = DEFAULT_DB, as_json: Json = False) -> None:
         c.print(_table("Demonstrations", ["id", "task", "source", "samples", "duration [s]",
                                           "rate [Hz]", "DMPs", "created"],
                        [[d["id"], d["task"], d["source"], d["n_samples"], f"{d['duration']:.3f}",
-                         f"{d['sample_rate']:g}", d["n_dmps"], _when(d["created"])] for d in demos]))
+                         f"{d['sample_rate']:g}", d["n_dmps"], _when(d["created"])]
+                        for d in demos]))
         c.print(_table("DMPs", ["id", "demonstration", "task", "basis functions", "size [kB]",
                                 "created"],
                        [[m["id"], m["demo_id"], m["task"], f"{m['n_basis']:,}",
@@ -444,7 +446,8 @@ def _render_dmp(c, info: dict[str, Any]) -> None:
 @app.command()
 def example(
     basis: Annotated[list[int] | None, typer.Option(
-        "--basis", min=1, help="Basis counts to fit (repeatable); default 100, 1000, 10000.")] = None,
+        "--basis", min=1,
+        help="Basis counts to fit (repeatable); default 100, 1000, 10000.")] = None,
     seed: Annotated[int, typer.Option(help="Seed of the synthetic demonstration.")] = 0,
     db: Db = DEFAULT_DB,
     as_json: Json = False,
@@ -1099,7 +1102,7 @@ def _train_seeds(task: str, dmp: int | None, steps: int, seeds: list[int], envs:
     out = {"runs": [{"id": r.run_id, "seed": s, "run_dir": str(r.run_dir), "steps": r.steps,
                      "episodes": r.episodes, "checkpoint_id": r.checkpoint_id,
                      "checkpoint": str(r.checkpoint), "steps_per_second": r.steps_per_second,
-                     "seconds": r.wall_time} for s, r in zip(seeds, runs)],
+                     "seconds": r.wall_time} for s, r in zip(seeds, runs, strict=True)],
            "seeds": seeds, "seconds": time.perf_counter() - t0}
 
     def render(c) -> None:

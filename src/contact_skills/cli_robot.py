@@ -90,8 +90,8 @@ def _render_doctor(c, out: dict) -> None:
     if "host_period_p50_ms" in t:
         edges = t["histogram_edges_ms"]
         ends = [f"{hi:g}" for hi in edges[1:]] + [""]
-        bins = ", ".join(f"{lo:g}-{hi}: {k}" for lo, hi, k in zip(edges, ends, t["histogram"])
-                         if k)
+        bins = ", ".join(f"{lo:g}-{hi}: {k}"
+                         for lo, hi, k in zip(edges, ends, t["histogram"], strict=True) if k)
         lines = [
             f"host period ms: p50 {t['host_period_p50_ms']:.3f}, p99 {t['host_period_p99_ms']:.3f},"
             f" p99.9 {t['host_period_p999_ms']:.3f}, max {t['host_period_max_ms']:.3f}; "
@@ -100,7 +100,8 @@ def _render_doctor(c, out: dict) -> None:
             f"response us: p50 {t.get('response_p50_us', float('nan')):.0f}, "
             f"p99 {t.get('response_p99_us', float('nan')):.0f}, "
             f"max {t.get('response_max_us', float('nan')):.0f}; over 300 us "
-            f"{t.get('over_budget_cycles', 0):.0f}, over 1 ms {t.get('over_cycle_responses', 0):.0f}",
+            f"{t.get('over_budget_cycles', 0):.0f}, "
+            f"over 1 ms {t.get('over_cycle_responses', 0):.0f}",
             f"robot: {t['lost_cycles']:.0f} lost cycles of {t['cycles']:.0f} (longest run "
             f"{t['longest_lost_run']:.0f}), success rate min {t['min_success_rate']:.3f} "
             f"mean {t['mean_success_rate']:.3f}",

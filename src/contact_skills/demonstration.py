@@ -16,11 +16,11 @@ order, but every column must be present exactly once and no other column is allo
 
 On import, in this order: every value must be a finite number; time must strictly increase; each
 quaternion's norm must be within :data:`QUAT_NORM_TOL` of 1 (smaller drift is renormalised); there
-must be at least :data:`MIN_SAMPLES` samples. The nominal sample step is ``1 / sample_rate`` if given,
-otherwise the median step. Steps within :data:`STEP_TOL` of nominal are accepted; if they are not
-all on the nominal grid, the demonstration is resampled onto it (positions and wrenches linearly,
-quaternions by slerp). A step outside that tolerance (a gap in the recording, or a burst) is
-rejected. Sign flips in the quaternion sequence are repaired. Any problem raises
+must be at least :data:`MIN_SAMPLES` samples. The nominal sample step is ``1 / sample_rate`` if
+given, otherwise the median step. Steps within :data:`STEP_TOL` of nominal are accepted; if they are
+not all on the nominal grid, the demonstration is resampled onto it (positions and wrenches
+linearly, quaternions by slerp). A step outside that tolerance (a gap in the recording, or a burst)
+is rejected. Sign flips in the quaternion sequence are repaired. Any problem raises
 :class:`DemonstrationError` with one line ``FILE: line N: problem``, ``N`` counted as in an editor
 (the header is line 1).
 """
@@ -319,7 +319,7 @@ def _column_order(header: list[str], path: Path) -> list[int]:
     if dupes:
         raise bad("duplicate column(s) " + ",".join(dupes))
     missing = [c for c in COLUMNS if c not in names]
-    extra = [h.strip() or "(empty)" for h, n in zip(header, names) if n not in COLUMNS]
+    extra = [h.strip() or "(empty)" for h, n in zip(header, names, strict=True) if n not in COLUMNS]
     if missing or extra:
         parts = (["missing column(s) " + ",".join(missing)] if missing else []) + (
             ["unexpected column(s) " + ",".join(extra)] if extra else [])

@@ -28,11 +28,11 @@ Stages (each returns a small JSON-ready dict; :func:`reproduce` runs them all)
    swept around its chosen value.
 
 A *condition* is one experimental group: a DMP, a trial seed, a stiffness source (fixed ``K``, a
-threshold schedule or a policy checkpoint) and a base-frame offset. Its episodes carry the condition's name in their
-metadata (``condition``, e.g. ``"middle|off1mm"``); trials ``0 .. n - 1`` of the condition are
-looked up by (name, DMP id, seed, policy id), and only the missing ones are run and stored, each as
-it finishes: a finished condition is skipped, an interrupted one continues where it stopped, and
-an interrupted SAC run resumes from its last checkpoint.
+threshold schedule or a policy checkpoint) and a base-frame offset. Its episodes carry the
+condition's name in their metadata (``condition``, e.g. ``"middle|off1mm"``); trials ``0 .. n - 1``
+of the condition are looked up by (name, DMP id, seed, policy id), and only the missing ones are run
+and stored, each as it finishes: a finished condition is skipped, an interrupted one continues where
+it stopped, and an interrupted SAC run resumes from its last checkpoint.
 
 A stage hands the missing trials of all its conditions to the executor in one batch
 (:func:`run_conditions`), and records its missing demonstrations in parallel: a stage of many
@@ -58,8 +58,8 @@ from typing import Any
 
 import numpy as np
 
-from contact_skills.control.filters import DEFAULT_WRENCH_CUTOFF
 from contact_skills.baselines import validation_seed
+from contact_skills.control.filters import DEFAULT_WRENCH_CUTOFF
 from contact_skills.knobs import KNOBS, Knob, apply_knob, fit_options, knob, teacher_overrides
 from contact_skills.runtime.executor import CpuUse, Executor, MeteredExecutor, make_executor
 from contact_skills.store import Store
@@ -313,7 +313,8 @@ def _demonstrations(store: Store, wanted: list[tuple[str, int, dict[str, Any] | 
                     ids[order[stored]] = store.add_demonstration(recorded.pop(order[stored]))
                     stored += 1
                 progress(label, stored, len(jobs))
-    return [int(ids[first[k]] if i is None else i) for i, k in zip(ids, keys)]  # repeats too
+    return [int(ids[first[k]] if i is None else i)  # repeats too
+            for i, k in zip(ids, keys, strict=True)]
 
 
 def _record_demonstration(job: tuple[int, str, int, Any]) -> tuple[int, Any]:
@@ -596,7 +597,8 @@ def _aggregate(summaries: list[dict[str, Any]], seeds: list[int]) -> dict[str, A
             "seconds": max(r["seconds"] for r in summaries),
             "per_demo": [{"demo_seed": seed, "dmp_id": r["dmp_id"], "n": r["n"],
                           "successes": r["successes"], "success_rate": r["success_rate"],
-                          "episode_ids": r["episode_ids"]} for seed, r in zip(seeds, summaries)],
+                          "episode_ids": r["episode_ids"]}
+                         for seed, r in zip(seeds, summaries, strict=True)],
             "rate_mean": float(rates.mean()), "rate_sd": float(rates.std(ddof=1))
             if len(rates) > 1 else 0.0, "rate_min": float(rates.min()),
             "rate_max": float(rates.max())}
@@ -1306,7 +1308,7 @@ def _choose_checkpoint(store: Store, dmps: dict[str, Any], settings: Settings, t
     rows = [{"checkpoint_id": int(cp["id"]), "step": int(cp["step"]),
              "successes": r["successes"], "n": r["n"]}
             for cp, r in zip(checkpoints, run_conditions(store, conds, vset, workers=workers,
-                                                         progress=progress))]
+                                                         progress=progress), strict=True)]
     best = max(range(len(rows)), key=lambda i: (rows[i]["successes"], rows[i]["step"]))
     return checkpoints[best], rows
 
@@ -1409,10 +1411,11 @@ def stage_baselines(store: Store, dmps: dict[str, Any], settings: Settings, cach
 def stage_sensitivity(store: Store, dmps: dict[str, Any], settings: Settings, *,
                       workers: int = 1, progress: Progress = _quiet) -> list[dict[str, Any]]:
     """Stage 7 (issue 11): every declared knob of :data:`KNOBS` (those of ``sensitivity_knobs``
-    if given) at each of its values, every other knob at its chosen value, for the peg's basis counts at the paper's stiffness and the
-    strip's three fixed stiffnesses, on the first demonstration, ``sensitivity_trials`` trials a
-    cell (the same trials in every cell; the chosen values' cell is the table's own condition,
-    whose first trials are reused). Returns one row per (knob, value, method)."""
+    if given) at each of its values, every other knob at its chosen value, for the peg's basis
+    counts at the paper's stiffness and the strip's three fixed stiffnesses, on the first
+    demonstration, ``sensitivity_trials`` trials a cell (the same trials in every cell; the chosen
+    values' cell is the table's own condition, whose first trials are reused). Returns one row per
+    (knob, value, method)."""
     from contact_skills.tasks import peg_in_hole
 
     if settings.sensitivity_trials < 1:
@@ -1436,7 +1439,7 @@ def stage_sensitivity(store: Store, dmps: dict[str, Any], settings: Settings, *,
     demo_ids = dict(zip(taught, _demonstrations(
         store, [(cells[i][2], dmps[cells[i][2]]["seed"],
                  teacher_overrides(cells[i][2], cells[i][0], cells[i][1])) for i in taught],
-        workers, progress)))
+        workers, progress), strict=True))
     conds = []
     for i, (which, value, task, method, dmp_id, K) in enumerate(cells):
         name = _label(K) if task == PEG else method
@@ -1452,7 +1455,8 @@ def stage_sensitivity(store: Store, dmps: dict[str, Any], settings: Settings, *,
         conds.append(Condition(name, task, dmp_id, K, knob=which.key, value=value))
     summaries = run_conditions(store, conds, cell, workers=workers, progress=progress)
     return [{**r, "knob": which.key, "value": value, "chosen": value == which.chosen,
-             "label": method} for (which, value, _, method, *_), r in zip(cells, summaries)]
+             "label": method}
+            for (which, value, _, method, *_), r in zip(cells, summaries, strict=True)]
 
 
 def _score(errors: dict[str, float]) -> float:
@@ -1626,7 +1630,8 @@ def reproduce(db: str | Path, out_dir: str | Path, quick: bool = False, workers:
         sweep = timed("offset sweep",
                       lambda: stage_offset_sweep(store, dmps, sac, settings, **kw))
         masses = timed("apparent mass", _apparent_masses)
-        results = {"apparent_mass": masses, "settings": asdict(settings), "workers": workers, "dmps": dmps, "peg": peg,
+        results = {"apparent_mass": masses, "settings": asdict(settings), "workers": workers,
+                   "dmps": dmps, "peg": peg,
                    "strip": strip, "sac": sac, "offset_sweep": sweep, "baselines": base,
                    "auto_basis": auto,
                    "strip_checks": checks, "sensitivity": sensitivity,

@@ -158,7 +158,8 @@ def _wrench_source(ft: SensorTarget, tcp_in_sensor: tuple[float, float, float],
 
 
 def connect(robot: RobotTarget, ft: SensorTarget, *, tcp: tuple[float, float, float],
-            sensor_offset: float = 0.0, load: Load = Load(), guard: Guard = Guard(),
+            # Load and Guard are frozen dataclasses: one shared default cannot change
+            sensor_offset: float = 0.0, load: Load = Load(), guard: Guard = Guard(),  # noqa: B008
             realtime: bool = True, **config: Any):
     """The backend for ``robot`` with the wrench source for ``ft``.
 
@@ -283,8 +284,8 @@ def preflight(dmp, task, K0, robot_kind: str, *, force: bool = False,
     the limits of the robot that will run it; with ``policy`` (a policy or a training sets the
     stiffness) at every stiffness it could reach too
     (:func:`~contact_skills.check.check_stiffness_range`). A failed check is a ``ValueError``
-    unless ``force``; a reference out of the arm's reach is one always. Returns the first failed :class:`~contact_skills.check.CheckResult`, or
-    the check at ``K0``."""
+    unless ``force``; a reference out of the arm's reach is one always. Returns the first failed
+    :class:`~contact_skills.check.CheckResult`, or the check at ``K0``."""
     from contact_skills.check import check_dmp, check_stiffness_range
 
     try:

@@ -67,11 +67,11 @@ def plot_paths_3d(raw_positions: ArrayLike, fits: Mapping[str, ArrayLike], path:
     fig = plt.figure(figsize=(12.0, 5.5))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     ax.plot(*raw.T, **RAW)
-    for (label, p), c in zip(fits.items(), _FIT_COLORS):
+    for (label, p), c in zip(fits.items(), _FIT_COLORS, strict=False):
         ax.plot(*(1e3 * np.asarray(p, float)).T, color=c, lw=1.0, ls="--", label=label)
     mid = (raw.max(axis=0) + raw.min(axis=0)) / 2
     half = max(5.0, float(np.ptp(raw, axis=0).max()) / 2)
-    for setter, m in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), mid):
+    for setter, m in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), mid, strict=True):
         setter(m - half, m + half)
     ax.set_box_aspect((1, 1, 1))
     ax.set_xlabel("x [mm]")
@@ -82,7 +82,7 @@ def plot_paths_3d(raw_positions: ArrayLike, fits: Mapping[str, ArrayLike], path:
     axs = [fig.add_subplot(2, 2, 2), fig.add_subplot(2, 2, 4)]
     for i, a in enumerate(axs):
         a.plot(np.arange(len(raw)) * dt, raw[:, i] - raw[0, i], **RAW)
-        for (label, p), c in zip(fits.items(), _FIT_COLORS):
+        for (label, p), c in zip(fits.items(), _FIT_COLORS, strict=False):
             p = 1e3 * np.asarray(p, float)
             a.plot(np.arange(len(p)) * dt, p[:, i] - raw[0, i], color=c, lw=0.9, label=label)
         a.set_ylabel(f"{'xy'[i]} - {'xy'[i]}$_0$ [mm]")
@@ -100,9 +100,9 @@ def plot_force_fits(t_raw: ArrayLike, raw_wrench: ArrayLike,
     raw = np.asarray(raw_wrench, float)
     fig, axs = plt.subplots(len(axes), 1, figsize=(9.0, 2.8 * len(axes)), sharex=True,
                             squeeze=False)
-    for ax, i in zip(axs[:, 0], axes):
+    for ax, i in zip(axs[:, 0], axes, strict=True):
         ax.plot(t_raw, raw[:, i], **RAW)
-        for (label, (t, w)), c in zip(fits.items(), _FIT_COLORS):
+        for (label, (t, w)), c in zip(fits.items(), _FIT_COLORS, strict=False):
             ax.plot(t, np.asarray(w, float)[:, i], color=c, lw=0.9, label=label)
         ax.set_ylabel(f"{_WRENCH_NAMES[i]} [{'N' if i < 3 else 'Nm'}]")
         ax.grid(alpha=0.3)
@@ -130,10 +130,10 @@ def plot_force_spectra(t_raw: ArrayLike, raw_wrench: ArrayLike,
 
     fig, axs = plt.subplots(len(axes), 1, figsize=(9.0, 2.8 * len(axes)), sharex=True,
                             squeeze=False)
-    for ax, i in zip(axs[:, 0], axes):
+    for ax, i in zip(axs[:, 0], axes, strict=True):
         f, raw = spectrum(t_raw, raw_wrench, i)
         ax.loglog(f, raw, **RAW)
-        for (label, (t, w)), c in zip(fits.items(), _FIT_COLORS):
+        for (label, (t, w)), c in zip(fits.items(), _FIT_COLORS, strict=False):
             ax.loglog(*spectrum(t, w, i), color=c, lw=0.9, label=label)
         ax.set_ylim(bottom=float(raw.min()) / 100)  # two decades below the sensor's noise floor
         ax.set_ylabel(f"{_WRENCH_NAMES[i]} [{'N' if i < 3 else 'Nm'}/$\\sqrt{{Hz}}$]")
@@ -147,8 +147,8 @@ def plot_force_spectra(t_raw: ArrayLike, raw_wrench: ArrayLike,
 def plot_learning_curve(curve: Mapping[str, ArrayLike], path: str | Path,
                         window: int = 10) -> Path:
     """Return per episode (and its mean over the last ``window`` episodes) against training
-    steps, with the success rate over the last ``window`` episodes on a second axis; ``curve`` has ``step``, ``ret`` and
-    ``success`` (:meth:`contact_skills.store.Store.learning_curve`)."""
+    steps, with the success rate over the last ``window`` episodes on a second axis; ``curve`` has
+    ``step``, ``ret`` and ``success`` (:meth:`contact_skills.store.Store.learning_curve`)."""
     step = np.asarray(curve["step"], float)
     ret = np.asarray(curve["ret"], float)
     ok = np.asarray(curve["success"], float)
@@ -227,7 +227,7 @@ def _trailing_mean(x: np.ndarray, window: int) -> np.ndarray:
 def plot_stiffness_y(records: Mapping[str, Any], path: str | Path) -> Path:
     """``K^p_y`` over time for each labelled record (e.g. original and offset)."""
     fig, ax = plt.subplots(figsize=(9.0, 3.5))
-    for (label, r), c in zip(records.items(), ("tab:blue", "tab:red")):
+    for (label, r), c in zip(records.items(), ("tab:blue", "tab:red"), strict=False):
         ax.plot(r.t, r.K[:, 1], color=c, lw=1.0, label=f"{label}: {_end(r)}")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("$K^p_y$ [N/m]")
@@ -247,7 +247,7 @@ def plot_force_error_y(series: Mapping[str, tuple[ArrayLike, ArrayLike]],
                        path: str | Path) -> Path:
     """``F_ext - F_d`` in ``y`` (label -> (t, error in N))."""
     fig, ax = plt.subplots(figsize=(9.0, 3.5))
-    for (label, (t, e)), c in zip(series.items(), ("tab:blue", "tab:red")):
+    for (label, (t, e)), c in zip(series.items(), ("tab:blue", "tab:red"), strict=False):
         ax.plot(t, e, color=c, lw=0.7, alpha=0.85, label=label)
     ax.axhline(0.0, color="k", lw=0.5)
     ax.set_xlabel("time [s]")
@@ -261,7 +261,7 @@ def plot_force_error_y(series: Mapping[str, tuple[ArrayLike, ArrayLike]],
 def plot_stiffness_xyz(record, path: str | Path) -> Path:
     """``K^p`` in ``x``, ``y``, ``z`` (TCP frame) over one record."""
     fig, ax = plt.subplots(figsize=(9.0, 3.5))
-    for i, (name, c) in enumerate(zip("xyz", ("tab:blue", "tab:orange", "tab:green"))):
+    for i, (name, c) in enumerate(zip("xyz", ("tab:blue", "tab:orange", "tab:green"), strict=True)):
         ax.plot(record.t, record.K[:, i], color=c, lw=1.0, label=f"$K^p_{name}$")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("$K^p$ [N/m]")
@@ -314,8 +314,8 @@ def plot_sensitivity(rows: Sequence[Mapping[str, Any]], path: str | Path) -> Pat
     fig, axes = plt.subplots(nrows, cols, figsize=(4.2 * cols, 3.2 * nrows), squeeze=False)
     labels = list(dict.fromkeys(r["label"] for r in rows))
     colors = dict(zip(labels, ("tab:blue", "tab:cyan", "tab:purple", "tab:gray", "tab:orange",
-                               "tab:red", "tab:green")))
-    for ax, knob in zip(axes.flat, knobs):
+                               "tab:red", "tab:green"), strict=False))
+    for ax, knob in zip(axes.flat, knobs, strict=False):
         mine = [r for r in rows if r["knob"] == knob]
         values = list(dict.fromkeys(knob_value(r["value"])
                                     for r in mine))
@@ -327,7 +327,7 @@ def plot_sensitivity(rows: Sequence[Mapping[str, Any]], path: str | Path) -> Pat
             pts = [(values.index(knob_value(r["value"])),
                     100 * r["successes"] / max(r["n"], 1)) for r in mine if r["label"] == label]
             if pts:
-                x, y = zip(*pts)
+                x, y = zip(*pts, strict=True)
                 # methods side by side around each value, so equal rates do not hide each other
                 dx = 0.06 * (j - (len(labels) - 1) / 2)
                 ax.plot(np.array(x) + dx, y, marker="osD^v<>"[j % 7], color=colors.get(label),
@@ -341,7 +341,7 @@ def plot_sensitivity(rows: Sequence[Mapping[str, Any]], path: str | Path) -> Pat
         ax.axis("off")
     handles, names = axes.flat[0].get_legend_handles_labels()
     for ax in axes.flat:
-        for h, name in zip(*ax.get_legend_handles_labels()):
+        for h, name in zip(*ax.get_legend_handles_labels(), strict=True):
             if name not in names:
                 handles.append(h)
                 names.append(name)
@@ -383,8 +383,8 @@ def plot_check(result, path: str | Path) -> Path:
               ("Cartesian rotation", ("omega", "alpha", "rot_jerk"),
                ("velocity", "acceleration", "jerk")),
               ("joints (worst joint)", ("dq", "ddq", "dddq"), ("velocity", "acceleration", "jerk")))
-    for ax, (title, keys, names) in zip(axs, groups):
-        for k, name, c in zip(keys, names, ("tab:blue", "tab:orange", "tab:red")):
+    for ax, (title, keys, names) in zip(axs, groups, strict=True):
+        for k, name, c in zip(keys, names, ("tab:blue", "tab:orange", "tab:red"), strict=True):
             ax.plot(result.t, u[k], color=c, lw=0.8, label=name)
         ax.axhline(result.margin, color="k", ls="--", lw=0.8, label=f"{result.margin:.0%} margin")
         ax.axhline(1.0, color="k", lw=0.8, label="FCI limit")

@@ -57,8 +57,8 @@ def paired_counts(a: Sequence[bool], b: Sequence[bool]) -> tuple[int, int, int]:
     ``b``, and how many pairs there are."""
     if len(a) != len(b):
         raise ValueError(f"paired trials need equal lengths, got {len(a)} and {len(b)}")
-    a_only = sum(x and not y for x, y in zip(a, b))
-    b_only = sum(y and not x for x, y in zip(a, b))
+    a_only = sum(x and not y for x, y in zip(a, b, strict=True))
+    b_only = sum(y and not x for x, y in zip(a, b, strict=True))
     return a_only, b_only, len(a)
 
 
@@ -254,6 +254,8 @@ def _failures_table(conds: Sequence[Mapping[str, Any]]) -> str:
 
 SPECTRA_CAPTION = ("Their spectra: what of the demonstration's tremor, vibration and contact "
                    "transients each basis count passes on as F_d")
+LEARNING_CURVE_CAPTION = ("SAC learning curve: return per episode against training steps, "
+                          "and success")
 
 
 def errors_split(row: Mapping[str, Any]) -> str:
@@ -400,7 +402,7 @@ def _ablation(results: Mapping[str, Any]) -> str:
         offsets = sorted({o for m, o in cell if m == "SAC"})
 
         def fmt(r: Mapping[str, Any]) -> str:
-            base = cell.get(("SAC", r["offset_y"]))
+            base = cell.get(("SAC", r["offset_y"]))  # noqa: B023 (fmt is used in this iteration only)
             if base is None:
                 return _pct(r["success_rate"])
             d = 100 * (r["success_rate"] - base["success_rate"])
@@ -753,7 +755,7 @@ interval).
 
 ### SAC on the adhesive strip (paper Figs. 6, 7)
 
-{_fig(results, "learning_curve", "SAC learning curve: return per episode against training steps, and success")}
+{_fig(results, "learning_curve", LEARNING_CURVE_CAPTION)}
 
 {_fig(results, "sac_kpy", "K^p_y over time, original and 1 mm offset")}
 

@@ -110,7 +110,8 @@ def quat_log(q: ArrayLike) -> NDArray[np.float64]:
     angle = np.arctan2(n, v)
     # For |u| -> 0 and v > 0, atan2(n, v) / n -> 1 / v; at v = -1 the paper's "otherwise" gives 0.
     near = n <= _SMALL
-    scale = np.where(near, np.where(v > 0, 1.0, 0.0) / np.where(v > 0, v, 1.0), angle / np.where(near, 1.0, n))
+    scale = np.where(near, np.where(v > 0, 1.0, 0.0) / np.where(v > 0, v, 1.0),
+                     angle / np.where(near, 1.0, n))
     return u * scale[..., None]
 
 

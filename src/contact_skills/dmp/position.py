@@ -2,7 +2,7 @@
 
 Transformation system (eq. 9), per axis::
 
-    tau^2 xdd = alpha (beta (g - x) - tau xd) + f(z),        f(z) = s sum_i psi_i(z) w_i z   (eq. 10)
+    tau^2 xdd = alpha (beta (g - x) - tau xd) + f(z),    f(z) = s sum_i psi_i(z) w_i z   (eq. 10)
 
 with ``s = g - x_0`` (eq. 10's shape-preserving scaling) or ``s = 1`` on a degenerate axis (below).
 

@@ -76,8 +76,14 @@ from numpy.typing import ArrayLike, NDArray
 from contact_skills.control.filters import DEFAULT_WRENCH_CUTOFF
 from contact_skills.control.gains import PAPER_LIMITS, GainLimits
 from contact_skills.dmp import ContactDMP
-from contact_skills.rl.reward import (COMPLETIONS, PAPER_REWARD, REWARD_SCALES, RewardParams,
-                                      reward, scaled_to_termination)
+from contact_skills.rl.reward import (
+    COMPLETIONS,
+    PAPER_REWARD,
+    REWARD_SCALES,
+    RewardParams,
+    reward,
+    scaled_to_termination,
+)
 from contact_skills.runtime.execution import Execution, Outcome
 from contact_skills.runtime.task import Task, get_task
 from contact_skills.runtime.trials import Trial, start_trial
@@ -334,7 +340,8 @@ class ContactSkillEnv(SkillEnv):
     Parameters
     ----------
     task
-        Task name (``"peg-in-hole"``, ``"adhesive-strip"``) or :class:`~contact_skills.runtime.task.Task`.
+        Task name (``"peg-in-hole"``, ``"adhesive-strip"``) or
+        :class:`~contact_skills.runtime.task.Task`.
     dmp
         A :class:`ContactDMP`, a store id (with ``db``), or ``None``: the task's own cached
         :func:`default_dmp` with ``n_basis`` basis functions.

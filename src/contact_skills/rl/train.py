@@ -43,7 +43,8 @@ resume must give the same.
 
 The learner is the paper's SAC unless the run was started with ``algo="crossq"``
 (:mod:`contact_skills.rl.sac`: CrossQ with the paper's networks, an option); a resume keeps the
-run's learner, and its checkpoints load through the same :meth:`~contact_skills.rl.sac.PaperSAC.load`.
+run's learner, and its checkpoints load through the same
+:meth:`~contact_skills.rl.sac.PaperSAC.load`.
 
 Several seeds at once: :func:`train_seeds` starts one run per seed, each a job of an
 :class:`~contact_skills.runtime.executor.Executor` (worker processes, or Ray tasks on a cluster).
@@ -440,7 +441,8 @@ def _curve_callback(rows: list[dict[str, Any]], state: dict[str, Any],
 
     class _Curve(BaseCallback):
         def _on_step(self) -> bool:
-            for i, (done, info) in enumerate(zip(self.locals["dones"], self.locals["infos"])):
+            for i, (done, info) in enumerate(zip(self.locals["dones"], self.locals["infos"],
+                                                 strict=True)):
                 if done and "episode" in info:
                     state["ended"][i] += 1
                     row = {"step": int(self.num_timesteps), "episode": len(rows),

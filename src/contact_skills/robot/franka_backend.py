@@ -6,8 +6,8 @@ guard read every cycle, the errors and their names, finishing at rest, recovery,
 cycle log, hand-guiding (:meth:`FrankaRobot.guide`: torque control under
 :class:`~contact_skills.robot.guiding.GuidingLaw`), what every motion takes from the host while
 it runs (:class:`~contact_skills.robot.franka_host.MotionSection`) and the operator's stops
-(:meth:`FrankaRobot.interrupt`, :meth:`FrankaRobot.abort`). A subclass supplies the transport, how its
-binding starts a motion, exchanges one command for the next state, ends it, moves the joints
+(:meth:`FrankaRobot.interrupt`, :meth:`FrankaRobot.abort`). A subclass supplies the transport,
+how its binding starts a motion, exchanges one command for the next state, ends it, moves the joints
 and runs a torque loop: :class:`~.franka_fr3.FR3Robot`
 (pylibfranka's active control, the caller's thread) and :class:`~.franka_panda.PandaRobot`
 (libfranka 0.9.2's callback loop, in a worker thread in lock step with the caller).

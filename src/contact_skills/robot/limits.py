@@ -54,10 +54,11 @@ the highest derivative comes first because it is the most sensitive one: a one-c
 ``s`` from rest has ``v = s/dt``, ``a = s/dt^2``, ``j = s/dt^3``, and with the Franka values the
 jerk limit trips for the smallest step (Cartesian: 6.5 um against 13 um for the acceleration and
 1.7 mm for the velocity; the same holds for every joint and for rotation). So a 1 mm jump in one
-cycle (1 m/s, 1000 m/s^2, 1e6 m/s^3) reports ``cartesian_motion_generator_acceleration_discontinuity``
-(and :meth:`~FCILimitChecker.violations` adds the velocity discontinuity), and small high-frequency
-ripple, such as a 10,000-basis force fit pushed through the admittance controller, first shows as
-the joint acceleration discontinuity the paper reports.
+cycle (1 m/s, 1000 m/s^2, 1e6 m/s^3) reports
+``cartesian_motion_generator_acceleration_discontinuity`` (and :meth:`~FCILimitChecker.violations`
+adds the velocity discontinuity), and small high-frequency ripple, such as a 10,000-basis force fit
+pushed through the admittance controller, first shows as the joint acceleration discontinuity the
+paper reports.
 
 Not modelled: the elbow (we command no elbow, so ``cartesian_motion_generator_elbow_*`` cannot
 occur), ``cartesian_position_motion_generator_start_pose_invalid`` (Franka documents no tolerance;
@@ -179,7 +180,7 @@ class LimitSpec:
                 object.__setattr__(self, f.name, tuple(float(x) for x in v))
         if self.dt <= 0:
             raise ValueError(f"dt must be positive, got {self.dt}")
-        if any(lo >= hi for lo, hi in zip(self.q_min, self.q_max)):
+        if any(lo >= hi for lo, hi in zip(self.q_min, self.q_max, strict=True)):
             raise ValueError("q_min must be below q_max for every joint")
 
     @classmethod

@@ -5,15 +5,15 @@ What the real robot does with a ``CartesianPose`` command, and what this class d
 - The FCI turns the commanded end-effector pose into joint targets and tracks them with its own
   joint-level controller. Here: damped-least-squares inverse kinematics, ``ik_iters`` Newton
   steps per 1 ms cycle warm-started from the previous solution, with a null-space pull toward the
-  posture of the last reset (the redundancy; the real robot keeps its elbow), then a stiff joint impedance
-  ``tau = Kp (q_d - q) + Kd (dq_d - dq) + c(q, dq) + g(q)`` (gravity and Coriolis from MuJoCo's
-  ``qfrc_bias``), clipped to the robot's torque limits. ``Kp`` defaults to libfranka's example
-  joint impedance ``(3000, 3000, 3000, 2500, 2500, 2000, 2000)`` Nm/rad (``setDefaultBehavior``
-  in libfranka's ``examples_common.cpp``); ``Kd`` is critically damped on the diagonal of the
-  joint-space inertia at the rest posture. The PD is applied through MuJoCo actuators whose
-  velocity gain equals ``Kd`` so that ``implicitfast`` integrates the damping implicitly (stable
-  at 1 ms with any ``Kd``); ``ctrl`` is set so that the actuator force is exactly the clipped
-  ``tau``.
+  posture of the last reset (the redundancy; the real robot keeps its elbow), then a stiff joint
+  impedance ``tau = Kp (q_d - q) + Kd (dq_d - dq) + c(q, dq) + g(q)`` (gravity and Coriolis from
+  MuJoCo's ``qfrc_bias``), clipped to the robot's torque limits. ``Kp`` defaults to libfranka's
+  example joint impedance ``(3000, 3000, 3000, 2500, 2500, 2000, 2000)`` Nm/rad
+  (``setDefaultBehavior`` in libfranka's ``examples_common.cpp``); ``Kd`` is critically damped on
+  the diagonal of the joint-space inertia at the rest posture. The PD is applied through MuJoCo
+  actuators whose velocity gain equals ``Kd`` so that ``implicitfast`` integrates the damping
+  implicitly (stable at 1 ms with any ``Kd``); ``ctrl`` is set so that the actuator force is exactly
+  the clipped ``tau``.
 - Joints are rigid by default, each rotor's reflected inertia lumped into its link
   (``armature``). ``joint_stiffness`` makes them elastic (a rotor per joint, coupled to its link
   by a spring-damper; the class docstring says how the joint impedance then acts). The rigid
@@ -47,8 +47,8 @@ Timing: ``command()`` = libfranka's command path (one numba call), IK + torque (
 the limit check (Python, optional), ``mj_step2`` (finishes the step begun at the end of the
 previous cycle), ``mj_step`` for the other sub-steps, ``mj_step1`` (positions and velocities of
 the new state), measurement (one numba call). MuJoCo's sensors run in the last sub-step only, the
-one whose F/T reading is measured (``_substeps``). No Python objects are allocated per cycle; :meth:`read_state` returns the same
-:class:`RobotState` updated in place.
+one whose F/T reading is measured (``_substeps``). No Python objects are allocated per cycle;
+:meth:`read_state` returns the same :class:`RobotState` updated in place.
 """
 
 from __future__ import annotations

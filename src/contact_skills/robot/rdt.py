@@ -284,7 +284,8 @@ class RDTClient:
         while (n := self._recv()) is not None:
             seq, ft_seq, status, counts = unpack_record(self._view[:n])
             if status & _ERROR_MASK:
-                raise RDTError(f"F/T sensor status 0x{status:08x}: " + "; ".join(status_errors(status)))
+                raise RDTError(f"F/T sensor status 0x{status:08x}: "
+                               + "; ".join(status_errors(status)))
             if self._last_seq is not None:
                 step = (seq - self._last_seq) % _SEQ_MOD
                 if step == 0 or step >= _SEQ_MOD // 2:  # a duplicate, or older than the newest

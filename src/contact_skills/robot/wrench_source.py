@@ -75,7 +75,7 @@ class WrenchSource(abc.ABC):
         """Take the current reading as the zero (robot at rest, out of contact). ``fs`` is the
         binding's robot state, ``q_O_TCP`` the measured TCP orientation (w, x, y, z)."""
 
-    def begin(self) -> None:
+    def begin(self) -> None:  # noqa: B027 (an optional hook: no-op unless overridden)
         """A motion starts: the cycles that follow call :meth:`read`."""
 
     @abc.abstractmethod
@@ -88,10 +88,10 @@ class WrenchSource(abc.ABC):
             When the reading cannot be trusted (the motion must stop).
         """
 
-    def end(self) -> None:
+    def end(self) -> None:  # noqa: B027 (an optional hook: no-op unless overridden)
         """The motion ended."""
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 (an optional hook: no-op unless overridden)
         """Release what the source holds."""
 
 

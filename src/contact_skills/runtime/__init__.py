@@ -1,4 +1,5 @@
-"""The runtime layer: one way to run a trial, between the robot/control floors and rl/experiments/cli.
+"""The runtime layer: one way to run a trial, between the robot/control floors and
+rl/experiments/cli.
 
 - :mod:`~contact_skills.runtime.task`: the :class:`Task` contract, :class:`Judgement`, the task
   registry (:func:`get_task`);

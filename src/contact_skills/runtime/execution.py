@@ -261,7 +261,8 @@ class Execution:
         steps = np.diff(np.asarray(reference.t, dtype=float))
         if np.max(np.abs(steps - self.dt)) > 1e-9:
             raise ValueError(f"the reference must be sampled every {self.dt} s (the robot's "
-                             f"period); its steps range over {steps.min():.6g}..{steps.max():.6g} s")
+                             "period); its steps range over "
+                             f"{steps.min():.6g}..{steps.max():.6g} s")
         self.limits = limits
         self.termination = termination
         K0 = np.array(K0, dtype=float).reshape(6)

@@ -56,7 +56,7 @@ class Executor(abc.ABC):
     def imap_unordered(self, fn: Callable[[J], R], jobs: Iterable[J]) -> Iterator[R]:
         """``fn(job)`` for every job, in completion order."""
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 (an optional hook: no-op unless overridden)
         """Release what the executor holds (nothing, unless it says otherwise)."""
 
     def __enter__(self) -> Executor:

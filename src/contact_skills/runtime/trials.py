@@ -33,8 +33,9 @@ from contact_skills.runtime.task import Task, TrialSample
 if TYPE_CHECKING:
     from contact_skills.robot.physics import Physics
 
-__all__ = ["ERROR_IS_FAILURE", "Trial", "TrialResult", "TrialSet", "compile_kernels", "failure_label", "run_trial",
-           "run_trial_sets", "run_trials", "shifted", "start_trial", "trial_rng"]
+__all__ = ["ERROR_IS_FAILURE", "Trial", "TrialResult", "TrialSet", "compile_kernels",
+           "failure_label", "run_trial", "run_trial_sets", "run_trials", "shifted", "start_trial",
+           "trial_rng"]
 
 ERROR_IS_FAILURE = True
 """Whether a trial that ended in a robot error fails, whatever the task's own criterion says (a
