@@ -54,14 +54,16 @@ one cycle part by part.
 
 Targets: (issue 3) the full stack >= 20,000 cycles/s on one core and <= 3x the bare ``mj_step``
 cost of the same scene per cycle, pressed; (issue 15) the peg-in-hole scene's full stack
->= 15,000 cycles/s pressed, at its 4 sub-steps.
+>= 15,000 cycles/s pressed, set when the task ran 4 sub-steps; it runs the task's
+``N_SUBSTEPS``, 8 since the timestep convergence study (issue 26), which doubles the physics of
+a cycle, so the target is out of reach by about that factor.
 
 Known: in the single-mesh peg scene the physics is collision-bound. The peg's bounding box
 overlaps all 24 wall boxes and the plate, so every physics step runs 25 convex mesh-box
 narrow-phase tests. The sectored model (``tasks/peg_in_hole.py``) runs, pressed against a wall,
 one wedge-box and one disc-plane test per step; what is left of its collision time is MuJoCo's
-mid-phase over the wedge-wall bounding boxes. At 4 sub-steps the 20,000 cycles/s target
-is still out of reach for the peg scene: the arm's own dynamics with contacts disabled cost
+mid-phase over the wedge-wall bounding boxes. At the task's sub-steps the 20,000 cycles/s
+target is out of reach for the peg scene: the arm's own dynamics with contacts disabled cost
 about a third of the sectored scene's physics step. The last line prints that ceiling: the
 arm's physics with contacts disabled at the same state, and the full stack if contacts cost
 nothing (that physics plus the measured loop and robot costs), which no collision model can
@@ -143,7 +145,7 @@ SCENES = {
     "ball on plate x1": (plate_robot, 1),
 }
 """Scene name -> (robot factory ``(n_substeps, checker, lift)``, physics steps per cycle)."""
-TARGET_PEG_RATE = 15_000.0  # cycles/s, issue 15: the peg scene pressed at its 4 sub-steps
+TARGET_PEG_RATE = 15_000.0  # cycles/s, issue 15: the peg scene pressed (set at 4 sub-steps)
 
 
 def press_reference(p0: np.ndarray, q0: np.ndarray, n: int,
