@@ -46,6 +46,16 @@ The learner is the paper's SAC unless the run was started with ``algo="crossq"``
 run's learner, and its checkpoints load through the same
 :meth:`~contact_skills.rl.sac.PaperSAC.load`.
 
+TensorBoard (``tensorboard=DIR``, the ``viz`` extra): SB3's own scalars (``rollout/ep_rew_mean``,
+``rollout/success_rate``, ``train/actor_loss``, ``train/critic_loss``, ``train/ent_coef``,
+``train/learning_rate``, ``time/fps``, ...; dumped after every episode) and the task's, at the
+step each is known: ``task/success`` (1 or 0, the task's judgement), ``task/return`` and
+``task/length`` of every episode, and ``checkpoint/success_rate``, the fraction of the training
+episodes since the previous checkpoint that succeeded, at each checkpoint. Training itself runs
+no validation trials (a reproduce validates checkpoints afterwards), so there is no validation
+scalar here. The events go into ``DIR`` itself; a resume given the same ``DIR`` adds a file there
+whose steps continue the run's.
+
 Several seeds at once: :func:`train_seeds` starts one run per seed, each a job of an
 :class:`~contact_skills.runtime.executor.Executor` (worker processes, or Ray tasks on a cluster).
 A job opens the store itself (SQLite in WAL mode takes the runs' writes one at a time), so on a
@@ -74,8 +84,8 @@ from contact_skills.rl.env import DEFAULT_POLICY_PERIOD, ContactSkillEnv, resolv
 from contact_skills.runtime.executor import process_tree_cpu_seconds
 from contact_skills.runtime.task import Task, get_task
 
-__all__ = ["BETWEEN_EPISODES", "EnvFactory", "RunInfo", "SeedRun", "TrainingInterrupted", "train",
-           "train_seeds"]
+__all__ = ["BETWEEN_EPISODES", "EnvFactory", "MissingExtra", "RunInfo", "SeedRun",
+           "TrainingInterrupted", "require_tensorboard", "train", "train_seeds"]
 
 CURVE_FIELDS = ("step", "episode", "ret", "success", "length")
 _MANIFEST = re.compile(r"model_(\d+)\.json$")
@@ -112,6 +122,28 @@ class TrainingInterrupted(InterruptedAtRest):
     def __init__(self, info: RunInfo) -> None:
         super().__init__(f"training run interrupted at step {info.steps}")
         self.info = info
+
+
+class MissingExtra(ImportError):
+    """An optional dependency of the asked-for feature is not installed; the message names the
+    extra that installs it."""
+
+
+def require_tensorboard() -> None:
+    """:class:`MissingExtra` unless tensorboard (the ``viz`` extra) is installed."""
+    import importlib.util
+
+    if importlib.util.find_spec("tensorboard") is None:
+        raise MissingExtra("--tensorboard needs the tensorboard package, in the viz extra: "
+                           "pip install -e \".[viz]\" (or pip install 'tensorboard>=2.14')")
+
+
+def _tensorboard_writer(logger):
+    """The ``SummaryWriter`` of an SB3 logger configured with ``"tensorboard"``, for scalars
+    written at a step of their own (SB3's ``record`` keeps only the last value until a dump)."""
+    from stable_baselines3.common.logger import TensorBoardOutputFormat
+
+    return next(f.writer for f in logger.output_formats if isinstance(f, TensorBoardOutputFormat))
 
 
 # --- files ---------------------------------------------------------------------------------------
@@ -205,7 +237,8 @@ def train_seeds(task: str, dmp: ContactDMP | int | None, seeds: list[int], run_r
 
     ``db`` is the store's path (registered runs) or ``None``; ``kwargs`` go to every
     :func:`train` (``steps``, ``envs``, ``checkpoint_every``, ``env_kwargs``, ...; not
-    ``progress``: a run's steps are reported where it runs). ``on_run`` is called with each run's
+    ``progress``: a run's steps are reported where it runs; ``tensorboard``, a folder, gets one
+    subfolder ``seed<seed>`` per run). ``on_run`` is called with each run's
     :class:`RunInfo` as it finishes. Returns the runs in the order of ``seeds``. A run
     interrupted here resumes on its own (:func:`train` with its ``run_dir`` or ``run_id``).
     """
@@ -218,9 +251,15 @@ def train_seeds(task: str, dmp: ContactDMP | int | None, seeds: list[int], run_r
         raise ValueError("train_seeds starts new runs in a store given by path; no progress, "
                          "store or run_id")
     root = Path(run_root).resolve()
+    tb = kwargs.pop("tensorboard", None)
+    if tb is not None:
+        require_tensorboard()
     jobs = [SeedRun(seed=s, run_dir=root / f"seed{s}",
                     db=None if db is None else str(Path(db).resolve()),
-                    kwargs={"task": task, "dmp": dmp, **kwargs}) for s in seeds]
+                    kwargs={"task": task, "dmp": dmp, **kwargs,
+                            **({} if tb is None else
+                               {"tensorboard": Path(tb).resolve() / f"seed{s}"})})
+            for s in seeds]
     for job in jobs:
         if (job.run_dir / "config.json").exists():
             raise ValueError(f"{job.run_dir} already holds a run; resume it with train")
@@ -258,7 +297,7 @@ def train(task: str | Task | None = None, dmp: ContactDMP | int | None = None, *
           env_kwargs: dict[str, Any] | None = None, sac_kwargs: dict[str, Any] | None = None,
           subprocess: bool = True, threads: int | None = None,
           robot_env: EnvFactory | None = None, robot: dict[str, Any] | None = None,
-          algo: str | None = None) -> RunInfo:
+          algo: str | None = None, tensorboard: str | Path | None = None) -> RunInfo:
     """Train the paper's SAC on ``task``, or resume the run in ``run_dir`` / ``run_id``.
 
     Parameters
@@ -295,6 +334,10 @@ def train(task: str | Task | None = None, dmp: ContactDMP | int | None = None, *
         default) or ``"crossq"`` (sb3-contrib's CrossQ with the paper's networks; needs the
         ``crossq`` extra). Stored with the run; a resume keeps it (a different one is an error).
         ``sac_kwargs`` then go to that learner.
+    tensorboard
+        A folder to log SB3's scalars and the task's success per episode to, as TensorBoard
+        events (module docstring); needs the ``viz`` extra (else :class:`MissingExtra`, before
+        any file is written). Not kept with the run: a resume logs only if given one again.
 
     Raises
     ------
@@ -308,6 +351,8 @@ def train(task: str | Task | None = None, dmp: ContactDMP | int | None = None, *
     t_start, cpu_start = time.perf_counter(), process_tree_cpu_seconds()
     if (robot is None) != (robot_env is None):
         raise ValueError("training on a robot needs both its environment and its settings")
+    if tensorboard is not None:
+        require_tensorboard()
     config, run_dir, manifest, run_id = _resolve_run(
         task, dmp, steps, seed, envs, run_dir, store, run_id, checkpoint_every, env_kwargs,
         sac_kwargs, robot, algo)
@@ -334,6 +379,7 @@ def train(task: str | Task | None = None, dmp: ContactDMP | int | None = None, *
     if manifest:
         state["checkpoint"] = run_dir / "checkpoints" / manifest["model"]
     model = None
+    tb: dict[str, Any] = {"writer": None, "since": len(rows)}
 
     def checkpoint() -> None:
         model.run_pending()
@@ -342,6 +388,13 @@ def train(task: str | Task | None = None, dmp: ContactDMP | int | None = None, *
         path, cid = _write_checkpoint(model, run_dir, step, rows, nt, store, run_id,
                                       state["last"])
         state.update(last=step, checkpoint=path, checkpoint_id=cid)
+        if tb["writer"] is not None:
+            ended = rows[tb["since"]:]
+            if ended:
+                tb["writer"].add_scalar("checkpoint/success_rate",
+                                        sum(r["success"] for r in ended) / len(ended), step)
+            tb["since"] = len(rows)
+            tb["writer"].flush()
         if progress:
             progress({"checkpoint": str(path), "step": step, "total_steps": total})
 
@@ -355,6 +408,11 @@ def train(task: str | Task | None = None, dmp: ContactDMP | int | None = None, *
 
     try:
         model = _model(venv, config, manifest, run_dir, on_robot)
+        if tensorboard is not None:
+            from stable_baselines3.common.logger import configure
+
+            model.set_logger(configure(str(tensorboard), ["tensorboard"]))
+            tb["writer"] = _tensorboard_writer(model.logger)
         if on_robot:
             _warm_up(model)
         if subprocess:
@@ -366,8 +424,11 @@ def train(task: str | Task | None = None, dmp: ContactDMP | int | None = None, *
         remaining = total - model.num_timesteps
         if remaining > 0:
             callback = _curve_callback(rows, state, progress, total, config["checkpoint_every"],
-                                       checkpoint, between_episodes=on_robot)
-            model.learn(remaining, callback=callback, reset_num_timesteps=False)
+                                       checkpoint, between_episodes=on_robot,
+                                       writer=tb["writer"])
+            # with TensorBoard, SB3 dumps its scalars after every episode (default: every 4th)
+            model.learn(remaining, callback=callback, reset_num_timesteps=False,
+                        **({} if tb["writer"] is None else {"log_interval": 1}))
         model.run_pending()
         if state["last"] != model.num_timesteps or state["checkpoint"] is None:
             checkpoint()
@@ -387,6 +448,8 @@ def train(task: str | Task | None = None, dmp: ContactDMP | int | None = None, *
             store.update_training_run(run_id, status="interrupted")
         raise
     finally:
+        if tb["writer"] is not None:
+            model.logger.close()
         venv.close()  # joins the environments' processes, so that their CPU time counts
         if store is not None:
             store.add_training_cpu(run_id, process_tree_cpu_seconds() - cpu_start)
@@ -433,10 +496,11 @@ def _model(venv, config: dict[str, Any], manifest: dict[str, Any] | None, run_di
 def _curve_callback(rows: list[dict[str, Any]], state: dict[str, Any],
                     progress: Callable[[dict[str, Any]], None] | None, total: int,
                     checkpoint_every: int, checkpoint: Callable[[], None], *,
-                    between_episodes: bool = False):
+                    between_episodes: bool = False, writer=None):
     """An SB3 callback that appends a learning-curve row per finished episode (and reports it to
-    ``progress``) and writes a checkpoint every ``checkpoint_every`` steps (with
-    ``between_episodes``, at the first end of an episode after that)."""
+    ``progress``, and to the TensorBoard ``writer`` if one is given) and writes a checkpoint
+    every ``checkpoint_every`` steps (with ``between_episodes``, at the first end of an episode
+    after that)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     class _Curve(BaseCallback):
@@ -450,6 +514,10 @@ def _curve_callback(rows: list[dict[str, Any]], state: dict[str, Any],
                            "success": int(bool(info.get("is_success", False))),
                            "length": int(info["episode"]["l"])}
                     rows.append(row)
+                    if writer is not None:
+                        for key in ("success", "ret", "length"):
+                            writer.add_scalar(f"task/{'return' if key == 'ret' else key}",
+                                              row[key], row["step"])
                     if progress:
                         progress({**row, "total_steps": total, "episodes": len(rows),
                                   "outcome": info.get("outcome"),
