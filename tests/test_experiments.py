@@ -16,6 +16,7 @@ from contact_skills.experiments import (
     _sac_trainings,
     condition_name,
 )
+from contact_skills.provenance import provenance, provenance_line
 from contact_skills.runtime.trials import failure_label
 
 PAPER_ORDER = {"low": 0.0, "middle": 0.72, "high": 0.96, "SAC": 0.97}
@@ -63,9 +64,14 @@ def _results(rates_original, rates_offset, peg_rates, n=10, quick=True):
 def test_report_from_synthetic_results(tmp_path):
     res = _results(PAPER_ORDER, {"low": 0.0, "middle": 0.6, "high": 0.7, "SAC": 0.9},
                    {100: 0.9, 1000: 0.8, 10_000: 0.5})
-    text = report.write_report(res, tmp_path).read_text()
-    assert text.startswith("# Reproduction of Table I (quick mode")
-    assert "**quick mode**" in text and "Trials per condition: 10" in text
+    prov = provenance()
+    text = report.write_report({**res, "provenance": prov}, tmp_path).read_text()
+    assert text.startswith("# Reproduction of Table I (smoke run: quick mode")
+    assert "**smoke run** (quick mode)" in text and "Trials per condition: 10" in text
+    # the report's top says what the numbers were measured with
+    assert text.splitlines()[2] == provenance_line(prov)
+    assert f"mujoco {prov['mujoco']}" in text and f"numpy {prov['numpy']}" in text
+    assert "Measured with: not recorded" in report.write_report(res, tmp_path).read_text()
     for paper in ("92 %", "79 %", "50 %", "72 %", "96 %", "97 %", "61 %", "73 %", "93 %"):
         assert paper in text
     assert "**90 %** (9/10" in text  # peg 100 basis, ours
@@ -367,8 +373,9 @@ def test_reproduce_tiny_budget_twice(tmp_path):
     for link in links:
         f = out / link
         assert f.exists() and f.stat().st_size > 1000, link
-    assert "quick mode" in text
+    assert "smoke run" in text and "Measured with: " in text
     results = json.loads((out / "results.json").read_text())
+    assert set(results["provenance"]) >= {"python", "mujoco", "numpy", "torch", "cpu", "commit"}
     assert results["settings"]["trials"] == 1
     # every table row pools both demonstrations, the sensitivity stage ran every knob
     assert all(len(r["per_demo"]) == 2 and r["n"] == 2 for r in results["peg"] + results["strip"])

@@ -49,6 +49,7 @@ from typing import Any
 
 import numpy as np
 
+from contact_skills.provenance import provenance, provenance_line
 from contact_skills.robot.physics import Physics
 
 __all__ = ["FORCE_TOLERANCE", "OUTCOME_AGREEMENT", "REFERENCE", "SETTINGS", "Job", "choose",
@@ -425,7 +426,8 @@ def write_report(out: Path, result: dict[str, Any], speed: dict[str, float],
             f"{100 * OUTCOME_AGREEMENT:g} % of trials, median force RMS difference <= "
             f"{FORCE_TOLERANCE:.3f} N. Choice (cheapest converged): {result['choice']}; the "
             f"tasks' default: {Physics().label}.")
-    text = head + "\n\n" + table(result, speed) + "\n"
+    prov = result.get("provenance") or provenance()
+    text = provenance_line(prov) + "\n\n" + head + "\n\n" + table(result, speed) + "\n"
     if check is not None:
         floor, choice = floor_choice(result["summary"], check["summary"])
         text += (f"\nThe reference against a finer setting, {check['reference']}, on the same "
@@ -433,6 +435,6 @@ def write_report(out: Path, result: dict[str, Any], speed: dict[str, float],
                  f"with {check['reference']}): {100 * floor:.1f} %. Choice by the floor rule: "
                  f"{choice}.\n")
     (out / "report.md").write_text(text)
-    (out / "results.json").write_text(json.dumps({**result, "speed": speed, "check": check},
-                                                 indent=1))
+    (out / "results.json").write_text(json.dumps({**result, "provenance": prov, "speed": speed,
+                                                  "check": check}, indent=1))
     return text

@@ -27,6 +27,7 @@ from contact_skills.experiments import (
     Settings,
     _demos_at,
 )
+from contact_skills.provenance import provenance, provenance_line
 
 __all__ = ["Stage", "measure", "plan", "predict", "trainings"]
 
@@ -172,11 +173,13 @@ def write_report(out_dir: str | Path, measured: dict[str, Any],
 
     out = Path(out_dir)
     per = measured["cpu_per_trial"]
-    lines = [(f"Measured at today's physics and learner: {per[PEG]:.2f} CPU-s per peg trial, "
+    prov = measured.get("provenance") or provenance()
+    lines = [provenance_line(prov), "",
+             (f"Measured at today's physics and learner: {per[PEG]:.2f} CPU-s per peg trial, "
              f"{per[STRIP]:.2f} per strip trial ({measured['sample']} trials each), "
              f"{measured['cpu_per_step'] * 1e3:.1f} CPU-ms per SAC step "
              f"({measured['train_steps']}-step training, learner and environment)."), ""]
-    results = {"measured": measured, "modes": {}}
+    results = {"provenance": prov, "measured": measured, "modes": {}}
     for name, settings in modes.items():
         p = predict(settings, measured)
         results["modes"][name] = p

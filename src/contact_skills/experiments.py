@@ -61,6 +61,7 @@ import numpy as np
 from contact_skills.baselines import validation_seed
 from contact_skills.control.filters import DEFAULT_WRENCH_CUTOFF
 from contact_skills.knobs import KNOBS, Knob, apply_knob, fit_options, knob, teacher_overrides
+from contact_skills.provenance import provenance
 from contact_skills.runtime.executor import CpuUse, Executor, MeteredExecutor, make_executor
 from contact_skills.store import Store
 
@@ -1630,7 +1631,8 @@ def reproduce(db: str | Path, out_dir: str | Path, quick: bool = False, workers:
         sweep = timed("offset sweep",
                       lambda: stage_offset_sweep(store, dmps, sac, settings, **kw))
         masses = timed("apparent mass", _apparent_masses)
-        results = {"apparent_mass": masses, "settings": asdict(settings), "workers": workers,
+        results = {"provenance": provenance(),
+                   "apparent_mass": masses, "settings": asdict(settings), "workers": workers,
                    "dmps": dmps, "peg": peg,
                    "strip": strip, "sac": sac, "offset_sweep": sweep, "baselines": base,
                    "auto_basis": auto,

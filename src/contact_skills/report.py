@@ -15,6 +15,8 @@ from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
+from contact_skills.provenance import provenance_line
+
 __all__ = ["PAPER_PEG", "PAPER_STRIP", "errors_split", "knob_value", "summary_paragraph",
            "table_rows", "wilson", "write_fidelity_report", "write_report"]
 
@@ -458,8 +460,8 @@ def _settings(results: Mapping[str, Any]) -> str:
     beyond = [f"SAC's {len(s['sac_seeds'])} training seeds (the paper trained once)"
               ] if len(s["sac_seeds"]) > 1 else []
     beyond += ["SAC on peg-in-hole"] if s.get("sac_peg") else []
-    mode = ("**quick mode**: smaller counts than the paper's (its 100 trials per condition and "
-            "40,000 SAC steps); rates carry wide intervals" if s["quick"]
+    mode = ("**smoke run** (quick mode): smaller counts than the paper's (its 100 trials per "
+            "condition and 40,000 SAC steps); rates carry wide intervals" if s["quick"]
             else "the paper's counts (one demonstration, 100 trials per condition) and nothing "
             "beyond" + (", except " + " and ".join(beyond) if beyond else ", one SAC training")
             if s.get("paper")
@@ -680,6 +682,8 @@ def write_fidelity_report(results: Mapping[str, Any], out_dir: str | Path) -> Pa
 Regenerate: `contact-skills study task-fidelity --trials {n} --demos {",".join(map(str, demos))}`
 (its own store, `study.db` in the output folder, unless `--db` names another).
 
+{provenance_line(results.get("provenance"))}
+
 {n} test trials (seed {results["settings"]["seed"]}) on each of {len(demos)} demonstrations
 (teacher seeds {", ".join(map(str, demos))}) per row: success rate (successes/trials; 95 % Wilson
 interval; the spread of the per-demonstration rates). SAC is not part of this study.
@@ -728,8 +732,11 @@ def write_report(results: Mapping[str, Any], out_dir: str | Path) -> Path:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     quick = results["settings"]["quick"]
-    title = "# Reproduction of Table I" + (" (quick mode, smaller counts)" if quick else "")
+    title = "# Reproduction of Table I" + (" (smoke run: quick mode, smaller counts)"
+                                           if quick else "")
     text = f"""{title}
+
+{provenance_line(results.get("provenance"))}
 
 Chang, Haninger et al., *Impedance Adaptation by Reinforcement Learning with Contact Dynamic
 Movement Primitives*, on the simulated Panda. Ours: success rate (successes/trials; 95 % Wilson

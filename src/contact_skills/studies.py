@@ -33,6 +33,7 @@ from contact_skills.experiments import (
     stage_strip_fixed,
 )
 from contact_skills.knobs import KNOBS
+from contact_skills.provenance import provenance
 from contact_skills.runtime.executor import Executor, make_executor
 from contact_skills.store import Store
 
@@ -84,7 +85,8 @@ def task_fidelity(db: str | Path, out_dir: str | Path, *, trials: int = 20,
         strip = timed("strip fixed stiffness",
                       lambda: stage_strip_fixed(store, dmps, settings, **kw))
         sensitivity = timed("sensitivity", lambda: stage_sensitivity(store, dmps, settings, **kw))
-        results = {"study": "task-fidelity", "settings": asdict(settings), "workers": workers,
+        results = {"study": "task-fidelity", "provenance": provenance(),
+                   "settings": asdict(settings), "workers": workers,
                    "dmps": dmps, "peg": peg, "strip": strip, "sensitivity": sensitivity,
                    "knobs": [asdict(k) for k in KNOBS if k.key in knobs],
                    "timings": timings}
