@@ -9,6 +9,9 @@ position in mm where the scale is millimetres, force in N, stiffness in N/m.
 - :func:`plot_learning_curve`: SAC return per episode against training steps (Fig. 6);
 - :func:`plot_stiffness_y`, :func:`plot_force_error_y`, :func:`plot_stiffness_xyz`: the trained
   SAC on the strip (Fig. 7 a-c);
+- :func:`plot_episodes` (:func:`episode_figure`): ``F_ext`` against ``F_d`` and ``K^p`` per axis
+  over time for any stored episodes, overlaid and aligned at :func:`first_contact` (the layout of
+  Figs. 6-8);
 - :func:`plot_offset_sweep`, :func:`plot_basis_choice`, :func:`plot_check`: beyond the paper.
 """
 
@@ -24,14 +27,20 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.lines import Line2D
 from numpy.typing import ArrayLike
 
+from contact_skills.persistence import CONTACT_FORCE
 from contact_skills.report import knob_value, wilson
 
 __all__ = [
+    "CONTACT_BASELINE",
     "DPI",
+    "episode_figure",
+    "first_contact",
     "plot_basis_choice",
     "plot_check",
+    "plot_episodes",
     "plot_force_error_y",
     "plot_force_fits",
     "plot_force_spectra",
@@ -270,6 +279,98 @@ def plot_stiffness_xyz(record, path: str | Path) -> Path:
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     return _save(fig, path)
+
+
+CONTACT_BASELINE = 0.1
+"""Seconds at the start of an episode whose force is its free-space level (:func:`first_contact`):
+the tool starts in free space, above the part (every task's start pose)."""
+
+
+def first_contact(t: ArrayLike, wrench: ArrayLike, threshold: float = CONTACT_FORCE,
+                  baseline: float = CONTACT_BASELINE) -> int | None:
+    """Index of an episode's first contact: the first row whose force ``(F_x, F_y, F_z)`` differs
+    from its free-space level by more than ``threshold`` (norm of the difference; default 1 N,
+    :data:`contact_skills.persistence.CONTACT_FORCE`, ten times the sensor's noise). The
+    free-space level is the per-axis median of the force over the rows of the episode's first
+    ``baseline`` s (``t <= t[0] + baseline``; default 0.1 s), so a sensor's bias does not count as
+    contact. ``None`` if the force never leaves it.
+
+    The rows may be those of a compact episode (:func:`contact_skills.persistence.load_record`):
+    it keeps every cycle around the first contact, so the index found there is the full
+    record's cycle of first contact whenever the bias is below the threshold.
+    """
+    t = np.asarray(t, float)
+    f = np.asarray(wrench, float)[:, :3]
+    if len(t) == 0:
+        return None
+    free = np.median(f[t <= t[0] + baseline], axis=0)
+    above = np.flatnonzero(np.linalg.norm(f - free, axis=1) > threshold)
+    return int(above[0]) if above.size else None
+
+
+def episode_figure(episodes: Mapping[str, tuple[Any, ArrayLike]], align: bool | None = None,
+                   threshold: float = CONTACT_FORCE):
+    """``F_ext`` against ``F_d`` (top row) and ``K^p`` (bottom row) in ``x``, ``y``, ``z`` (TCP
+    frame) over time, one colour per episode, the layout of the paper's Figs. 6-8; returns the
+    matplotlib Figure (2 x 3 axes, titled ``$F_x$`` ... ``$K^p_z$``).
+
+    ``episodes`` maps a label to ``(record, F_d)``: a record with ``t`` (n,), ``wrench`` (n, 6)
+    and ``K`` (n, 6) (an :class:`~contact_skills.runtime.execution.EpisodeRecord`), and the DMP's
+    wrench reference ``F_d`` (n, 6) at the same rows. With ``align`` (default: when there are
+    several episodes) each episode's time is shifted so that its :func:`first_contact` (with
+    ``threshold``) is at 0, as the paper aligns its trials; an episode without contact stays
+    unshifted and says so in the legend. Every force axis has two lines per episode (``F_ext``
+    solid, ``F_d`` dashed), every stiffness axis one, and each axis one dotted vertical line per
+    first contact (a single one at 0 when aligned).
+    """
+    align = len(episodes) > 1 if align is None else bool(align)
+    fig, axs = plt.subplots(2, 3, figsize=(13.0, 6.5), sharex=True)
+    handles, contacts, touched = [], [], False
+    for j, (label, (record, F_d)) in enumerate(episodes.items()):
+        c = plt.cm.tab10(j % 10)
+        t, w = np.asarray(record.t, float), np.asarray(record.wrench, float)
+        K, F_d = np.asarray(record.K, float), np.asarray(F_d, float)
+        k = first_contact(t, w, threshold)
+        touched |= k is not None
+        shift = t[k] if align and k is not None else 0.0
+        if k is None:
+            label += " (no contact" + (": not shifted)" if align else ")")
+        elif not align:
+            contacts.append(t[k])
+        for i in range(3):
+            axs[0, i].plot(t - shift, w[:, i], color=c, lw=0.8, alpha=0.8)
+            axs[0, i].plot(t - shift, F_d[:, i], color=c, lw=1.0, ls="--")
+            axs[1, i].plot(t - shift, K[:, i], color=c, lw=1.0)
+        handles.append(Line2D([], [], color=c, lw=2.0, label=label))
+    if align and touched:
+        contacts = [0.0]
+    for i, name in enumerate("xyz"):
+        for ax in axs[:, i]:
+            for tc in contacts:
+                ax.axvline(tc, color="0.4", ls=":", lw=1.0)
+            ax.grid(alpha=0.3)
+        axs[0, i].set_title(f"$F_{name}$", fontsize=10)
+        axs[1, i].set_title(f"$K^p_{name}$", fontsize=10)
+        axs[1, i].set_xlabel("time since first contact [s]" if align else "time [s]")
+    axs[0, 0].set_ylabel("force [N]")
+    axs[1, 0].set_ylabel("$K^p$ [N/m]")
+    style = [Line2D([], [], color="k", lw=0.8, label="$F_{ext}$ (measured)"),
+             Line2D([], [], color="k", lw=1.0, ls="--", label="$F_d$ (DMP reference)"),
+             Line2D([], [], color="0.4", ls=":", lw=1.0,
+                    label=f"first contact ($|F - F_{{free}}| > {threshold:g}$ N)")]
+    fig.legend(handles=handles + style, loc="lower center", ncol=3, fontsize=8)
+    what = "Episode" if len(episodes) == 1 else "Episodes"
+    fig.suptitle(f"{what}: $F_{{ext}}$ against $F_d$ and $K^p$ per axis (TCP frame)"
+                 + (", aligned at first contact" if align else ""), fontsize=11)
+    rows = math.ceil((len(handles) + 3) / 3)  # of the legend, below the axes
+    fig.tight_layout(rect=(0, 0.03 + 0.035 * rows, 1, 0.96))
+    return fig
+
+
+def plot_episodes(episodes: Mapping[str, tuple[Any, ArrayLike]], path: str | Path,
+                  align: bool | None = None, threshold: float = CONTACT_FORCE) -> Path:
+    """:func:`episode_figure` written to ``path``."""
+    return _save(episode_figure(episodes, align, threshold), path)
 
 
 SWEEP_COLOURS = ("tab:gray", "tab:orange", "tab:red", "tab:blue", "tab:green", "tab:purple",
