@@ -50,3 +50,23 @@ def test_tensorboard_missing_is_one_clear_error(tmp_path, monkeypatch):
     with pytest.raises(MissingExtra, match=r"viz"):
         train("peg-in-hole", steps=10, run_dir=tmp_path / "run", tensorboard=tmp_path / "tb")
     assert not (tmp_path / "run").exists()  # refused before any file is written
+
+
+def test_cli_without_tensorboard_says_which_extra_in_one_line(tmp_path, monkeypatch):
+    import importlib.util
+
+    from typer.testing import CliRunner
+
+    from contact_skills.cli import app
+
+    find_spec = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "tensorboard" else find_spec(name, *a))
+    for extra in ((), ("--seeds", "1,2")):
+        result = CliRunner().invoke(app, ["train", "--steps", "10", "--tensorboard",
+                                          str(tmp_path / "tb"), "--run-dir", str(tmp_path / "r"),
+                                          "--db", str(tmp_path / "cs.db"), *extra])
+        assert result.exit_code == 1 and result.stdout == ""
+        assert result.stderr.startswith("error: ") and result.stderr.count("\n") == 1
+        assert 'pip install -e ".[viz]"' in result.stderr, result.stderr
+    assert not (tmp_path / "r").exists() and not (tmp_path / "cs.db").exists()
