@@ -444,6 +444,85 @@ def _render_dmp(c, info: dict[str, Any]) -> None:
 
 
 @app.command()
+def plot(
+    episode: Annotated[list[int] | None, typer.Option(
+        "--episode", metavar="ID", help="Episode to draw; repeat it to overlay several "
+        "(--episode 3 --episode 7).")] = None,
+    episodes: Annotated[str | None, typer.Option(
+        "--episodes", metavar="ID,ID,...", help="Several episodes to overlay, e.g. '3,7'.")
+    ] = None,
+    out: Annotated[Path | None, typer.Option(
+        "--out", metavar="FILE.png", dir_okay=False,
+        help="The PNG to write (default: episode-ID.png, e.g. episode-3-7.png for two).")] = None,
+    align: Annotated[bool | None, typer.Option(
+        "--align/--no-align", help="Shift each episode's time so that its first contact is at "
+        "0 (default: when there are several).")] = None,
+    full: Annotated[bool, typer.Option(
+        "--full", help="Re-run each compact simulated episode and draw its full, verified 1 kHz "
+        "record (show --episode --full's re-run); default: the stored cycles (every 50th, "
+        "and every one within 0.1 s of first contact and of the end).")] = False,
+    db: Db = DEFAULT_DB,
+    as_json: Json = False,
+) -> None:
+    """Draw F_ext against F_d and K^p per axis over time (TCP frame; the paper's Figs. 6-8)
+    for one episode or several overlaid, and print the PNG's path. F_d is the wrench reference
+    of the episode's DMP at each cycle. Several episodes are time-aligned at their first
+    contact: the first cycle where the force (F_x, F_y, F_z) differs from its free-space level,
+    its per-axis median over the episode's first 0.1 s, by more than 1 N (norm); an episode
+    that never does stays unshifted."""
+    from contact_skills.plots import first_contact, plot_episodes
+
+    ids = list(episode or []) + (_parse_seeds(episodes, "'--episodes'") if episodes else [])
+    if not ids:
+        raise typer.BadParameter("give --episode ID (repeatable) or --episodes ID,ID,...",
+                                 param_hint="'--episode'")
+    twice = sorted({i for i in ids if ids.count(i) > 1})
+    if twice:
+        raise typer.BadParameter(f"episode {', '.join(map(str, twice))} given twice",
+                                 param_hint="'--episode'")
+    path = out or Path(f"episode-{'-'.join(map(str, ids))}.png")
+    with _open(db) as store:
+        references: dict[int, Any] = {}
+        series = {_episode_label(store, i): _episode_series(store, i, full, references)
+                  for i in ids}
+    path = plot_episodes(series, path, align=align)
+    contacts = [first_contact(r.t, r.wrench) for r, _ in series.values()]
+    result = {"path": str(path), "episodes": [
+        {"id": i, "samples": len(r), "first_contact": None if k is None else float(r.t[k])}
+        for i, (r, _), k in zip(ids, series.values(), contacts, strict=True)],
+        "aligned": len(ids) > 1 if align is None else align}
+    _emit(as_json, result, lambda c: typer.echo(str(path)))
+
+
+def _episode_label(store: Store, episode_id: int) -> str:
+    """``episode 3: peg-in-hole trial 0, terminated (Fz), failed`` (an unknown id: one line)."""
+    ep = store.get_episode(episode_id, with_arrays=False)
+    why = f" ({ep.reason})" if ep.reason else ""
+    return (f"episode {ep.id}: {ep.task} trial {ep.trial}, {ep.outcome}{why}, "
+            f"{'success' if ep.success else 'failed'}")
+
+
+def _episode_series(store: Store, episode_id: int, full: bool, references: dict[int, Any]):
+    """The episode's record (re-run at full rate with ``full`` if it is stored compact) and its
+    DMP's wrench reference F_d at the record's cycles (F_d depends on the phase only, so the
+    DMP's own rollout at 1 ms gives it, whatever the trial's start or offset; ``references``
+    keeps each DMP's, by id)."""
+    import numpy as np
+
+    from contact_skills.persistence import load_record, regenerate_record
+
+    record = load_record(store, episode_id)
+    if full and not record.meta["full_rate"]:
+        record = regenerate_record(store, episode_id)
+    dmp_id = record.meta["dmp_id"]
+    if dmp_id not in references:
+        references[dmp_id] = store.get_dmp(dmp_id).rollout(dt=1e-3).wrenches
+    F_d = references[dmp_id]
+    cycles = np.minimum(np.asarray(record.meta["cycles"]), len(F_d) - 1)
+    return record, F_d[cycles]
+
+
+@app.command()
 def example(
     basis: Annotated[list[int] | None, typer.Option(
         "--basis", min=1,
@@ -874,6 +953,13 @@ def train(
         "--realtime/--no-realtime", help="With --robot: require a real-time kernel (default; "
         "a resumed run keeps its own); --no-realtime for a simulator such as franka-sim.")
     ] = None,
+    tensorboard: Annotated[Path | None, typer.Option(
+        "--tensorboard", metavar="DIR", file_okay=False, help="Log TensorBoard events to DIR "
+        "(with --seeds, DIR/seedN for the seed N's run): SB3's own scalars (rollout/, "
+        "train/, time/) after every episode, the task's task/success, task/return and "
+        "task/length per episode, and checkpoint/success_rate (the share of the training "
+        "episodes since the previous checkpoint that succeeded) per checkpoint. View with: "
+        "tensorboard --logdir DIR. Needs the viz extra: pip install -e \".[viz]\".")] = None,
     db: Db = DEFAULT_DB,
     as_json: Json = False,
 ) -> None:
@@ -882,8 +968,13 @@ def train(
     several runs train at once, as worker processes or Ray tasks. With --robot, SAC trains on a
     real robot, the task being the --dmp's: one episode of the DMP per training episode, each
     stored; Ctrl-C brakes the arm to rest, writes a checkpoint and stops. A resumed run keeps
-    its settings (--robot's included): options given again must agree with them."""
+    its settings (--robot's included): options given again must agree with them. With
+    --tensorboard DIR, the training's curves go to DIR as TensorBoard events."""
+    from contact_skills.rl.train import require_tensorboard
     from contact_skills.rl.train import train as train_run
+
+    if tensorboard is not None:
+        require_tensorboard()  # before any work
 
     env_kwargs: dict[str, Any] = {}
     if policy_period is not None:
@@ -907,12 +998,13 @@ def train(
                                      "stands: no --seeds, --envs, --offset-range or --executor",
                                      param_hint="'--robot'")
         _train_on_robot(dmp, steps, seed, resume, run_dir, checkpoint_every, env_kwargs, robot,
-                        ft, tcp, workspace, max_force, force, realtime, db, as_json)
+                        ft, tcp, workspace, max_force, force, realtime, db, as_json,
+                        tensorboard)
         return
     if seeds is not None:
         _train_seeds(task, dmp, steps, _parse_seeds(seeds), envs, run_dir, checkpoint_every,
                      env_kwargs, _executor(executor, workers, ray_address), resume, db,
-                     as_json)
+                     as_json, tensorboard)
         return
     if executor != "processes" or ray_address is not None:
         raise typer.BadParameter("a single run trains in this process; give --seeds to train "
@@ -939,7 +1031,7 @@ def train(
                              store=store, run_id=resume, checkpoint_every=checkpoint_every,
                              progress=on_progress,
                              env_kwargs=None if resume is not None or not env_kwargs
-                             else env_kwargs)
+                             else env_kwargs, tensorboard=tensorboard)
     out = {"id": info.run_id, "run_dir": str(info.run_dir), "steps": info.steps,
            "total_steps": info.total_steps, "episodes": info.episodes,
            "checkpoint_id": info.checkpoint_id, "checkpoint": str(info.checkpoint),
@@ -965,7 +1057,8 @@ def _train_on_robot(dmp: int | None, steps: int, seed: int, resume: int | None,
                     run_dir: Path | None, checkpoint_every: int | None,
                     env_kwargs: dict[str, Any], robot_text: str, ft_text: str | None,
                     tcp_text: str | None, workspace: str | None, max_force: float | None,
-                    force: bool, realtime: bool | None, db: Path, as_json: bool) -> None:
+                    force: bool, realtime: bool | None, db: Path, as_json: bool,
+                    tensorboard: Path | None = None) -> None:
     """``train --robot``: the pre-flight check (unless ``--force``), then SAC on the robot
     (:mod:`contact_skills.hardware_training`), every episode stored at full rate. A resumed
     run takes its robot settings from the run (``robot_text`` empty: not given)."""
@@ -1029,7 +1122,7 @@ def _train_on_robot(dmp: int | None, steps: int, seed: int, resume: int | None,
                     arm, task, store, dmp_id, target.kind, settings,
                     steps=steps if new else None, seed=seed if new else None, run_dir=folder,
                     run_id=resume, checkpoint_every=checkpoint_every, progress=on_progress,
-                    env_kwargs=(env_kwargs or None) if new else None)
+                    env_kwargs=(env_kwargs or None) if new else None, tensorboard=tensorboard)
             except TrainingInterrupted as e:
                 run = e.info
                 _interrupted(f"training run {run.run_id} at step {run.steps}, checkpoint "
@@ -1080,7 +1173,8 @@ def _parse_seeds(text: str, hint: str = "'--seeds'") -> list[int]:
 
 def _train_seeds(task: str, dmp: int | None, steps: int, seeds: list[int], envs: int,
                  run_dir: Path | None, checkpoint_every: int, env_kwargs: dict[str, Any],
-                 engine, resume: int | None, db: Path, as_json: bool) -> None:
+                 engine, resume: int | None, db: Path, as_json: bool,
+                 tensorboard: Path | None = None) -> None:
     """``train --seeds``: one new run per seed on ``engine``, a bar of runs done and their ETA
     (a run's steps are counted where it runs)."""
     from contact_skills.rl.train import train_seeds
@@ -1098,7 +1192,8 @@ def _train_seeds(task: str, dmp: int | None, steps: int, seeds: list[int], envs:
         runs = train_seeds(task, dmp, seeds, root, db=db, workers=engine,
                            on_run=lambda info: progress.advance(job), steps=steps, envs=envs,
                            checkpoint_every=checkpoint_every,
-                           env_kwargs=env_kwargs or None)
+                           env_kwargs=env_kwargs or None,
+                           **({} if tensorboard is None else {"tensorboard": tensorboard}))
     out = {"runs": [{"id": r.run_id, "seed": s, "run_dir": str(r.run_dir), "steps": r.steps,
                      "episodes": r.episodes, "checkpoint_id": r.checkpoint_id,
                      "checkpoint": str(r.checkpoint), "steps_per_second": r.steps_per_second,
@@ -1243,8 +1338,8 @@ class _StageBars:
 @app.command()
 def reproduce(
     quick: Annotated[bool, typer.Option(
-        "--quick", help="Smaller trial counts and training budget (a few minutes on 2 cores); "
-        "the report says so.")] = False,
+        "--quick", help="A smoke run, not a reproduction: 1-2 trials per condition and a short "
+        "SAC training (a few minutes on 2 cores); the report says so.")] = False,
     paper: Annotated[bool, typer.Option(
         "--paper", help="The paper's counts and nothing beyond: one demonstration, one SAC "
         "training, 100 trials per condition, no sensitivity sweep.")
