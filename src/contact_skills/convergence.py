@@ -14,10 +14,10 @@ reports).
 Per trial: the outcome (success, and the ending: finished / terminated with its element / the
 robot error), the RMS difference of the measured force (N, the F/T sensor's 3 forces) from the
 reference's over the cycles in which the reference's tool touches the fixture, the peak force
-the sensor measured (N; the contact force on the tool as the controller sees it: MuJoCo's
-per-contact forces are not read back, since ``efc_force`` after the cycle belongs to the sub-step
-before the last), the deepest penetration of a tool contact (m), and whether the robot stopped on
-an FCI error.
+the sensor measured (N; the contact force on the tool as the controller sees it: the
+per-contact forces ``mj_contactForce`` read back after a cycle were hundreds of kN against a few
+N measured, for a cause not found, so they are not used), the deepest penetration of a tool
+contact (m), and whether the robot stopped on an FCI error.
 
 Tolerance (declared before the study was run): a setting converges when, pooled over all its
 trials, its success and its ending agree with the reference's in at least
@@ -49,6 +49,7 @@ from typing import Any
 
 import numpy as np
 
+from contact_skills.baselines import validation_seed
 from contact_skills.provenance import provenance, provenance_line
 from contact_skills.robot.physics import Physics
 
@@ -56,9 +57,9 @@ __all__ = ["FORCE_TOLERANCE", "OUTCOME_AGREEMENT", "REFERENCE", "SETTINGS", "Job
            "floor_choice",
            "run_study", "summarise", "table", "unprobed_speed", "write_report"]
 
-VALIDATION_SEED = 2
-"""The trials' seed: the validation trials (:func:`~contact_skills.baselines.validation_seed` of
-the test seed 0), since the study chooses a setting."""
+VALIDATION_SEED = validation_seed(0)
+"""The trials' seed: the validation trials of the test seed 0, since the study chooses a
+setting."""
 
 REFERENCE = Physics(8)
 """The finest setting, the reference of every comparison."""
@@ -331,7 +332,8 @@ def run_study(out_dir: str | Path, *, trials: int = 5, teachers: Iterable[int] =
     from contact_skills.runtime.executor import make_executor
 
     out = Path(out_dir)
-    (out / f"traces-{reference.label.replace(' ', '_')}").mkdir(parents=True, exist_ok=True)
+    traces = out / f"traces-{reference.label.replace(' ', '_')}"
+    traces.mkdir(parents=True, exist_ok=True)
     teachers = [int(t) for t in teachers]
     settings = list(settings)
     if reference not in settings:
@@ -355,7 +357,7 @@ def run_study(out_dir: str | Path, *, trials: int = 5, teachers: Iterable[int] =
     with make_executor(workers) as engine, rows_file.open("a") as sink:
         for setting in sorted(settings, key=lambda s: s != reference):  # the reference first
             jobs = [Job(setting, task, name, t, i, dmp_files[(task, t, n)], source,
-                        str(out / f"traces-{reference.label.replace(' ', '_')}"), reference)
+                        str(traces), reference)
                     for task, name, source, n in conds for t in teachers for i in range(trials)]
             todo = [j for j in jobs if j.key not in done]
             for k, row in enumerate(engine.imap_unordered(run_job, todo), 1):

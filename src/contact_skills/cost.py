@@ -34,8 +34,7 @@ __all__ = ["Stage", "measure", "plan", "predict", "trainings"]
 
 @dataclass(frozen=True)
 class Stage:
-    """One stage's trials: ``trials`` of ``task`` (``"both"`` split evenly), ``how`` the count
-    is made up."""
+    """One stage's trials: ``trials`` of ``task``, ``how`` the count is made up."""
 
     name: str
     task: str

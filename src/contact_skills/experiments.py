@@ -913,10 +913,10 @@ def _trained_run(store: Store, dmps: dict[str, Any], settings: Settings, task: s
 
 TRAINING_CPUS = 1
 """CPUs a SAC training reserves as a Ray task: its learner and its environment's process take
-turns more than they overlap, about one core in all (:attr:`Settings.concurrent_trainings`; a
-300-step strip training on this loaded 2-core machine took 17.6 CPU-seconds in 19.7 s, its
-start-up included). Ray reserves, it does not confine: a training that used more would only
-share its node's cores with the task beside it."""
+turns more than they overlap, about one core in all (:attr:`Settings.concurrent_trainings`;
+``contact-skills study cost`` measures a training's CPU-seconds per step). Ray reserves, it
+does not confine: a training that used more would only share its node's cores with the task
+beside it."""
 
 
 @dataclass(frozen=True)
