@@ -14,10 +14,10 @@ reports).
 Per trial: the outcome (success, and the ending: finished / terminated with its element / the
 robot error), the RMS difference of the measured force (N, the F/T sensor's 3 forces) from the
 reference's over the cycles in which the reference's tool touches the fixture, the peak force
-the sensor measured (N; the contact force on the tool as the controller sees it: the
-per-contact forces ``mj_contactForce`` read back after a cycle were hundreds of kN against a few
-N measured, for a cause not found, so they are not used), the deepest penetration of a tool
-contact (m), and whether the robot stopped on an FCI error.
+the sensor measured (N; the contact force on the tool as the controller sees it: a cycle ends
+in ``mj_step1`` of the next state, whose contacts are found but whose constraint forces are not
+yet solved, so ``mj_contactForce`` then reads no force of these contacts), the deepest
+penetration of a tool contact (m), and whether the robot stopped on an FCI error.
 
 Tolerance (declared before the study was run): a setting converges when, pooled over all its
 trials, its success and its ending agree with the reference's in at least
