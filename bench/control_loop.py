@@ -82,11 +82,11 @@ import mujoco
 import numpy as np
 
 from contact_skills.dmp import Reference
-from contact_skills.robot import panda
 from contact_skills.robot.interface import Robot, RobotState
 from contact_skills.robot.limits import FCILimitChecker
-from contact_skills.robot.mujoco_panda import SimulatedPanda
 from contact_skills.runtime.execution import Execution
+from contact_skills.sim import panda
+from contact_skills.sim.mujoco_panda import SimulatedPanda
 from contact_skills.tasks import peg_in_hole as P
 
 TARGET_RATE = 20_000.0  # cycles/s

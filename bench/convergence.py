@@ -1,4 +1,4 @@
-"""Bench: the timestep convergence study (issue 26; :mod:`contact_skills.convergence`).
+"""Bench: the timestep convergence study (issue 26; :mod:`contact_skills.experiments.convergence`).
 
 Run from the repository root:  python bench/convergence.py [--out convergence] [--trials 5]
 [--teachers 0,1,2] [--policy-steps 5000] [--workers 2] [--check-reference 16] [--json]
@@ -21,8 +21,8 @@ import sys
 import time
 from pathlib import Path
 
-from contact_skills import convergence as C
-from contact_skills.robot.physics import Physics
+from contact_skills.experiments import convergence as C
+from contact_skills.sim.physics import Physics
 
 
 def main() -> int:

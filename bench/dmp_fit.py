@@ -33,13 +33,13 @@ from collections.abc import Callable
 
 import numpy as np
 
-from contact_skills.demonstration import Demonstration
+from contact_skills.core.demonstration import Demonstration
+from contact_skills.core.examples import synthetic_demonstration
+from contact_skills.core.spatial import quat_conj, quat_from_rotvec, quat_mul, quat_to_rotvec
 from contact_skills.dmp import ContactDMP
 from contact_skills.dmp.basis import DEFAULT_RIDGE, fit_weights, fit_weights_dense
 from contact_skills.dmp.contact import regression_problem
 from contact_skills.dmp.metrics import moving_end_demonstration, reproduction_errors
-from contact_skills.examples import synthetic_demonstration
-from contact_skills.spatial import quat_conj, quat_from_rotvec, quat_mul, quat_to_rotvec
 
 RIDGES = (1e-4, 1e-6, 1e-8, 1e-9, 1e-10, 1e-12)
 
@@ -154,7 +154,7 @@ def settled_ends(demo: Demonstration, report: Callable[[str, float, str, str, bo
 
 def ridge_table(demo: Demonstration, moving: Demonstration) -> None:
     """Position RMSE (m) and max |w| / max |F| of the fit against the ridge (default marked)."""
-    from contact_skills.demos import make_demonstration  # simulates the teacher: MuJoCo
+    from contact_skills.tasks.demos import make_demonstration  # simulates the teacher: MuJoCo
 
     demos = {"moving end": moving, "synthetic": demo}
     for task in ("peg-in-hole", "adhesive-strip"):

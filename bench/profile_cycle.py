@@ -50,8 +50,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import control_loop as CL  # the bench's scenes, press and stand-in robot
 
-from contact_skills.robot import mujoco_panda as MP
 from contact_skills.runtime import execution as EX
+from contact_skills.sim import mujoco_panda as MP
 
 PARTS = ("execution kernel", "command path", "IK + joint impedance", "FCI checks",
          "physics", "sensor model", "profiler's own logging (not in full)")

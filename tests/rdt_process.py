@@ -14,8 +14,8 @@ CPF = CPT = 1_000_000
 
 _SENSOR = """
 import sys
-from contact_skills.robot.rdt import CMD_START
-from contact_skills.robot.rdt_server import FakeRDTServer
+from contact_skills.franka.rdt import CMD_START
+from contact_skills.franka.rdt_server import FakeRDTServer
 load = tuple(int(c) for c in sys.argv[1].split(","))
 sensor = []
 

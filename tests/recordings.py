@@ -1,7 +1,7 @@
 """The simulated teacher's recordings the suite shares: each once per test session.
 
 A recording is deterministic in (task, seed), which ``tests/test_demos.py`` checks on
-:func:`contact_skills.demos.make_demonstration` itself; the modules that only need the seed-0
+:func:`contact_skills.tasks.demos.make_demonstration` itself; the modules that only need the seed-0
 demonstration of a task take it from :func:`recorded` instead of recording it again (about 7 s
 each on 2 cores).
 """
@@ -11,8 +11,8 @@ from __future__ import annotations
 import copy
 from functools import cache
 
-from contact_skills.demonstration import Demonstration
-from contact_skills.demos import make_demonstration
+from contact_skills.core.demonstration import Demonstration
+from contact_skills.tasks.demos import make_demonstration
 
 
 @cache

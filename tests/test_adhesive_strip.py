@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from contact_skills.dmp import ContactDMP
-from contact_skills.robot.mujoco_panda import SimulatedPanda
 from contact_skills.runtime import EpisodeRecord, Judgement, Outcome, get_task, start_trial
 from contact_skills.runtime.trials import shifted
+from contact_skills.sim.mujoco_panda import SimulatedPanda
 from contact_skills.tasks import adhesive_strip as A
 from contact_skills.tasks.teacher import GuidingPlan, record_demonstration
 
@@ -311,7 +311,7 @@ def test_termination_force_is_its_rule_on_teachers_0_to_4():
     newton (about 40 s)."""
     import math
 
-    from contact_skills.demos import make_demonstration
+    from contact_skills.tasks.demos import make_demonstration
 
     worst = 0.0
     for seed in range(5):

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from contact_skills import spatial as S
 from contact_skills.control.admittance import (
     DEFAULT_M,
     AdmittanceController,
@@ -19,6 +18,7 @@ from contact_skills.control.admittance import (
     transition_matrix,
 )
 from contact_skills.control.gains import PAPER_LIMITS, GainLimiter, critical_damping
+from contact_skills.core import spatial as S
 
 DT = 1e-3
 M = np.array(DEFAULT_M)

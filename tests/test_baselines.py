@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 
-from contact_skills import baselines as B
+from contact_skills.experiments import baselines as B
 from contact_skills.rl.env import default_dmp
 from contact_skills.runtime import FixedStiffness, TerminationRule, ThresholdSchedule, get_task
 from contact_skills.tasks.adhesive_strip import AdhesiveStripParams

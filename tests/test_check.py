@@ -4,18 +4,18 @@ commanded poses are the execution loop's, bit for bit."""
 import numpy as np
 import pytest
 
-from contact_skills.check import (
+from contact_skills.core.demonstration import Demonstration
+from contact_skills.core.spatial import quat_mul
+from contact_skills.dmp import ContactDMP
+from contact_skills.experiments.plots import plot_check
+from contact_skills.robot import limits as fci
+from contact_skills.runtime import Outcome, start_trial
+from contact_skills.runtime.check import (
     check_dmp,
     commanded_poses,
     joint_targets,
-    plot_check,
     scaled_spec,
 )
-from contact_skills.demonstration import Demonstration
-from contact_skills.dmp import ContactDMP
-from contact_skills.robot import limits as fci
-from contact_skills.runtime import Outcome, start_trial
-from contact_skills.spatial import quat_mul
 from contact_skills.tasks import peg_in_hole as P
 
 TASK = P.PegInHole()
@@ -89,7 +89,7 @@ def test_margin_and_input_errors(smooth):
 
 
 def test_joint_targets_reach_the_commanded_poses(smooth):
-    from contact_skills.robot.mujoco_panda import SimulatedPanda
+    from contact_skills.sim.mujoco_panda import SimulatedPanda
 
     ref = smooth.rollout()
     jq = joint_targets(TASK, ref.positions[:50], ref.quaternions[:50])
@@ -128,7 +128,7 @@ def test_the_check_sees_what_the_robot_receives():
     many cycles, each within libfranka's translational velocity limit (2.0 m/s less its
     margins) times 1 ms, overshooting before it settles; with the path off it arrives as the
     step."""
-    from contact_skills.check import received_poses
+    from contact_skills.runtime.check import received_poses
 
     n = 500
     p = np.tile([0.4, 0.0, 0.3], (n, 1))

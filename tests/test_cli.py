@@ -16,10 +16,10 @@ from typer.testing import CliRunner
 
 from recordings import recorded
 
-from contact_skills.cli import app
-from contact_skills.demonstration import COLUMNS, Demonstration
-from contact_skills.spatial import quat_from_rotvec
-from contact_skills.store import Store
+from contact_skills.cli.app import app
+from contact_skills.core.demonstration import COLUMNS, Demonstration
+from contact_skills.core.spatial import quat_from_rotvec
+from contact_skills.storage.store import Store
 
 runner = CliRunner()
 
@@ -263,7 +263,7 @@ def test_example_json(db, stand_in_dmp):
     assert out["task"] == "peg_in_hole" and out["meta"]["file"].endswith(".csv")
     with Store(db) as s:
         assert len(s.list_demonstrations()) == 1 and len(s.list_dmps()) == 2
-        from contact_skills.examples import synthetic_demonstration
+        from contact_skills.core.examples import synthetic_demonstration
 
         ref = synthetic_demonstration(seed=0)
         got = s.get_demonstration(out["id"])
@@ -290,8 +290,8 @@ def test_example_failure_leaves_the_store_unchanged(db, failing_dmp):
 def test_demo_fit_execute_round_trip(db):
     """Record, fit, execute two trials on two workers: every episode stored, arrays readable
     back, the same as the trials run one by one in this process."""
-    from contact_skills.persistence import load_record
     from contact_skills.runtime import FixedStiffness, failure_label, run_trial
+    from contact_skills.storage.persistence import load_record
     from contact_skills.tasks import peg_in_hole as P
 
     task, paper = P.PegInHole(), FixedStiffness(P.STIFFNESS)
@@ -435,7 +435,7 @@ def test_check_flags_a_jump_and_passes_a_smooth_reference(db, monkeypatch, tmp_p
 def test_cli_import_is_light():
     # numpy arrives with gymnasium, whose registry `import contact_skills` fills (issue 10);
     # the heavy parts stay out until a command needs them
-    code = ("import sys, contact_skills.cli; "
+    code = ("import sys, contact_skills.cli.app; "
             "print(sorted(m for m in ('scipy', 'mujoco', 'torch', 'sqlite3', 'numba') "
             "if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -458,8 +458,8 @@ def test_show_episode_summary_and_verified_full_record(db):
     from dataclasses import replace
 
     from contact_skills.dmp import ContactDMP
-    from contact_skills.persistence import store_result
     from contact_skills.runtime import FixedStiffness, get_task, run_trials
+    from contact_skills.storage.persistence import store_result
 
     task, demo = get_task("peg-in-hole"), recorded("peg-in-hole")
     dmp, K = ContactDMP.fit(demo, 100), (600.0,) * 3 + (13.0,) * 3
@@ -565,7 +565,7 @@ def test_ctrl_c_during_a_simulated_execute_says_what_was_stored(db, monkeypatch)
 
 
 @pytest.mark.parametrize("command, target, words", [
-    (["reproduce", "--quick", "--out", "OUT"], "contact_skills.experiments.reproduce",
+    (["reproduce", "--quick", "--out", "OUT"], "contact_skills.experiments.pipeline.reproduce",
      "the same command resumes from them"),
     (["train", "--task", "adhesive-strip", "--steps", "10"], "contact_skills.rl.train.train",
      "'contact-skills train --resume RUN' continues one"),
@@ -595,7 +595,7 @@ def test_ctrl_c_during_a_long_simulated_command_says_how_to_go_on(db, tmp_path, 
 def test_reproduce_s_sac_peg_flag_sets_the_peg_training(db, tmp_path, monkeypatch, flags, peg):
     """--sac-peg / --no-sac-peg override the mode's choice (full mode trains SAC on the peg,
     paper and quick mode do not); the settings reach the run."""
-    import contact_skills.experiments as experiments
+    import contact_skills.experiments.pipeline as experiments
 
     seen = {}
 
@@ -612,7 +612,7 @@ def test_reproduce_s_sac_peg_flag_sets_the_peg_training(db, tmp_path, monkeypatc
 
 def test_reproduce_s_concurrent_trainings_reach_the_run_and_must_be_positive(db, tmp_path,
                                                                             monkeypatch):
-    import contact_skills.experiments as experiments
+    import contact_skills.experiments.pipeline as experiments
 
     seen = {}
     monkeypatch.setattr(experiments, "reproduce",

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from test_limits import DT, P0, Q0, py
 
-from contact_skills import spatial
+from contact_skills.core import spatial
 from contact_skills.robot import lowpass_filter as F
 from contact_skills.robot import rate_limiting as R
 from contact_skills.robot.command_path import CommandPath

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from contact_skills import cost
-from contact_skills.experiments import Settings
+from contact_skills.experiments import cost
+from contact_skills.experiments.pipeline import Settings
 
 
 def _by_name(settings):

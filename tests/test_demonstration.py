@@ -7,13 +7,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from contact_skills.demonstration import (
+from contact_skills.core.demonstration import (
     COLUMNS,
     MIN_SAMPLES,
     Demonstration,
     DemonstrationError,
 )
-from contact_skills.spatial import quat_from_rotvec, quat_norm
+from contact_skills.core.spatial import quat_from_rotvec, quat_norm
 
 
 def make_demo(n: int = 200, rate: float = 1000.0, seed: int = 0) -> Demonstration:

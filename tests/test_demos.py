@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from contact_skills.demos import make_demonstration
 from contact_skills.tasks import peg_in_hole as P
+from contact_skills.tasks.demos import make_demonstration
 
 
 @pytest.fixture(scope="module")

@@ -7,10 +7,10 @@ import json
 import numpy as np
 import pytest
 
+from contact_skills.core.examples import synthetic_demonstration
+from contact_skills.core.spatial import orientation_error, quat_from_rotvec, quat_mul
 from contact_skills.dmp import ContactDMP, Reference, orientation, position
 from contact_skills.dmp.contact import regression_problem
-from contact_skills.examples import synthetic_demonstration
-from contact_skills.spatial import orientation_error, quat_from_rotvec, quat_mul
 
 
 @pytest.fixture(scope="module")

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from contact_skills.core.examples import synthetic_demonstration
 from contact_skills.dmp import basis as B
 from contact_skills.dmp.contact import regression_problem
-from contact_skills.examples import synthetic_demonstration
 
 
 def test_phase_centres_and_widths_follow_eqs_12_13() -> None:

@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from contact_skills.demonstration import Demonstration
+from contact_skills.core.demonstration import Demonstration
+from contact_skills.core.examples import synthetic_demonstration
+from contact_skills.core.spatial import quat_from_rotvec, quat_mul
 from contact_skills.dmp import ContactDMP, position
 from contact_skills.dmp.basis import forcing_gate
 from contact_skills.dmp.contact import regression_problem
 from contact_skills.dmp.metrics import moving_end_demonstration
-from contact_skills.examples import synthetic_demonstration
-from contact_skills.spatial import quat_from_rotvec, quat_mul
 
 
 @pytest.fixture(scope="module")
@@ -234,7 +234,7 @@ def test_retarget_translates_degenerate_axes_and_scales_the_others():
     """``retarget``: on an axis with goal scaling the start stays and the goal moves (the shape
     scales by eq. 10); on a degenerate axis start and goal move together, so the rollout from
     the shifted start is the demonstrated one translated, to rounding."""
-    from contact_skills.examples import synthetic_demonstration
+    from contact_skills.core.examples import synthetic_demonstration
 
     dmp = ContactDMP.fit(synthetic_demonstration(seed=0), 200)
     off = np.array([0.01, -0.02, 0.005])
@@ -255,8 +255,8 @@ def test_orientation_goal_change_scales_the_rotation_path_as_eq_18_says(s):
     """A goal orientation ``s`` times as far from the start (rotation vector about the start)
     scales the rotation path about the start by ``s`` on the scaled axes, as ``D_o`` of eq. 18
     does: within 1 % of the scaled demonstration path, against 20 % left unscaled."""
-    from contact_skills.examples import synthetic_demonstration
-    from contact_skills.spatial import quat_conj, quat_from_rotvec, quat_mul, quat_to_rotvec
+    from contact_skills.core.examples import synthetic_demonstration
+    from contact_skills.core.spatial import quat_conj, quat_from_rotvec, quat_mul, quat_to_rotvec
 
     dmp = ContactDMP.fit(synthetic_demonstration(seed=0), 200)
     assert dmp.orientation_scaled.all()

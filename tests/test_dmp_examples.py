@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from contact_skills.examples import synthetic_demonstration
+from contact_skills.core.examples import synthetic_demonstration
 
 
 def test_deterministic_for_a_seed_and_different_across_seeds() -> None:

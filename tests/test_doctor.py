@@ -8,10 +8,10 @@ import time
 import pytest
 from typer.testing import CliRunner
 
-from contact_skills import doctor
-from contact_skills.cli import app
-from contact_skills.robot.rdt import RDTClient
-from contact_skills.robot.rdt_server import FakeRDTServer
+from contact_skills.cli.app import app
+from contact_skills.franka.rdt import RDTClient
+from contact_skills.franka.rdt_server import FakeRDTServer
+from contact_skills.hardware import doctor
 
 
 def test_the_kernel_is_real_time_when_sys_kernel_realtime_reads_1(tmp_path, monkeypatch):

@@ -6,9 +6,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from contact_skills.robot.dynamics import apparent_mass
-from contact_skills.robot.mujoco_panda import SimulatedPanda
 from contact_skills.runtime import get_task
+from contact_skills.sim.dynamics import apparent_mass
+from contact_skills.sim.mujoco_panda import SimulatedPanda
 
 
 @pytest.fixture(scope="module")

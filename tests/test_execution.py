@@ -17,22 +17,22 @@ import pytest
 
 from contact_skills.control import PAPER_LIMITS, AdmittanceController
 from contact_skills.control.admittance import DEFAULT_M
+from contact_skills.core.spatial import quat_conj, quat_rotate
 from contact_skills.dmp import Reference
-from contact_skills.robot import panda
 from contact_skills.robot.interface import Robot, RobotState
 from contact_skills.robot.limits import (
     CARTESIAN_ACCELERATION_DISCONTINUITY,
     JOINT_ACCELERATION_DISCONTINUITY,
     FCILimitChecker,
 )
-from contact_skills.robot.mujoco_panda import SimulatedPanda
 from contact_skills.runtime.execution import (
     Execution,
     Outcome,
     TerminationRule,
     run_episode,
 )
-from contact_skills.spatial import quat_conj, quat_rotate
+from contact_skills.sim import panda
+from contact_skills.sim.mujoco_panda import SimulatedPanda
 
 DT = 1e-3
 K_STIFF = (2000.0,) * 3 + (40.0,) * 3

@@ -7,8 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from contact_skills import report
-from contact_skills.experiments import (
+from contact_skills.core.provenance import provenance, provenance_line
+from contact_skills.experiments import report
+from contact_skills.experiments.pipeline import (
     SAC_VARIANTS,
     BackgroundTraining,
     Settings,
@@ -16,7 +17,6 @@ from contact_skills.experiments import (
     _sac_trainings,
     condition_name,
 )
-from contact_skills.provenance import provenance, provenance_line
 from contact_skills.runtime.trials import failure_label
 
 PAPER_ORDER = {"low": 0.0, "middle": 0.72, "high": 0.96, "SAC": 0.97}
@@ -99,7 +99,7 @@ def test_the_report_says_how_many_sac_trainings_paper_mode_ran(tmp_path, seeds, 
 
 
 def test_report_gives_each_stage_s_cpu_seconds_and_the_time_on_n_cores(tmp_path):
-    from contact_skills.experiments import _cpu_summary
+    from contact_skills.experiments.pipeline import _cpu_summary
     from contact_skills.runtime.executor import CpuUse
 
     res = _results(PAPER_ORDER, {"low": 0.0, "middle": 0.6, "high": 0.7, "SAC": 0.9},
@@ -120,7 +120,7 @@ def test_the_time_table_counts_the_reused_trials_in_the_prediction(tmp_path):
     """A resumed stage that ran 10 jobs now (20 CPU-s) and reused 30 stored ones (60 CPU-s, 2
     of them without a figure): the prediction is that of all 40 jobs, and the table says
     that 2 were left out."""
-    from contact_skills.experiments import _cpu_summary
+    from contact_skills.experiments.pipeline import _cpu_summary
     from contact_skills.runtime.executor import CpuUse
 
     res = _results(PAPER_ORDER, PAPER_ORDER, {100: 0.9, 1000: 0.8, 10_000: 0.5})
@@ -139,7 +139,7 @@ def test_reused_trainings_count_in_the_background_row_and_the_total():
     """A background training that spent 100 CPU-s now beside two reused runs, one stored at
     50 CPU-s and one from before the figures were kept: 150 on any number of cores, the unknown
     one said; the total takes it as one serial job of 150."""
-    from contact_skills.experiments import _background_cpu, _cpu_summary
+    from contact_skills.experiments.pipeline import _background_cpu, _cpu_summary
     from contact_skills.runtime.executor import CpuUse
 
     row = _background_cpu(100.0, [50.0, None])
@@ -357,9 +357,9 @@ def test_reproduce_tiny_budget_twice(tmp_path):
     """Every stage at a tiny budget (minutes; the report holds the timings): every file the
     report names exists; a second run adds nothing;
     a condition missing an episode runs only that trial."""
-    from contact_skills.experiments import BACKGROUND, Condition, reproduce, run_condition
-    from contact_skills.knobs import KNOBS
-    from contact_skills.store import Store
+    from contact_skills.experiments.knobs import KNOBS
+    from contact_skills.experiments.pipeline import BACKGROUND, Condition, reproduce, run_condition
+    from contact_skills.storage.store import Store
 
     db, out = tmp_path / "r.db", tmp_path / "out"
     events = []
@@ -454,7 +454,7 @@ def test_sac_seeds_that_would_train_on_the_judged_trials_are_refused_up_front():
 def test_trainings_run_at_once_count_as_that_many_chains():
     """Two trainings at once (150 CPU-s in all, 50 of them stored with a reused run): half of it
     on two cores or more, all of it on one; the total takes them as two jobs of 75."""
-    from contact_skills.experiments import _background_cpu, _cpu_summary
+    from contact_skills.experiments.pipeline import _background_cpu, _cpu_summary
     from contact_skills.runtime.executor import CpuUse
 
     row = _background_cpu(100.0, [50.0], chains=2)
@@ -481,8 +481,8 @@ TWO_TRAININGS = Settings.quick_mode(demo_seeds=(0,), peg_basis=(100,), sac_steps
 @pytest.fixture(scope="module")
 def dmp_store(tmp_path_factory):
     """A store with :data:`TWO_TRAININGS`' demonstrations and DMPs, and their stage's dict."""
-    from contact_skills.experiments import stage_dmps
-    from contact_skills.store import Store
+    from contact_skills.experiments.pipeline import stage_dmps
+    from contact_skills.storage.store import Store
 
     db = tmp_path_factory.mktemp("dmps") / "dmps.db"
     with Store(db) as store:
@@ -501,7 +501,7 @@ def _background(dmp_store, tmp_path, settings, name):
 
 
 def _curves(db):
-    from contact_skills.store import Store
+    from contact_skills.storage.store import Store
 
     with Store(db) as store:
         return {r["config"]["seed"]: (r["status"], store.learning_curve(r["id"]))
@@ -593,7 +593,7 @@ def test_closing_stops_trainings_that_run_at_once(dmp_store, tmp_path):
 def test_a_background_training_counts_as_one_more_job_of_the_total():
     """The report's total with a training beside the stages: its CPU-seconds added, on one core
     after the rest, on many cores no sooner than the training itself."""
-    from contact_skills.experiments import _cpu_summary
+    from contact_skills.experiments.pipeline import _cpu_summary
     from contact_skills.runtime.executor import CpuUse
 
     rest = CpuUse(own=100.0, jobs=280.0, elsewhere=250.0, longest=5.0, n_jobs=100)
@@ -605,7 +605,7 @@ def test_a_background_training_counts_as_one_more_job_of_the_total():
 
 
 def test_offsets_beyond_the_table_s_run_on_the_first_sweep_demos_demonstrations():
-    from contact_skills.experiments import _demos_at
+    from contact_skills.experiments.pipeline import _demos_at
 
     full = Settings()
     assert (full.sweep_demos, full.baseline_demos) == (1, None)

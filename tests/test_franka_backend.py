@@ -23,19 +23,19 @@ import pytest
 from rdt_process import CPF, CPT, rdt_sensor
 from typer.testing import CliRunner
 
-from contact_skills.cli import app
-from contact_skills.demonstration import Demonstration
+from contact_skills.cli.app import app
+from contact_skills.core.demonstration import Demonstration
+from contact_skills.core.profiles import minimum_jerk
+from contact_skills.core.spatial import quat_conj, quat_rotate
 from contact_skills.dmp import ContactDMP
-from contact_skills.profiles import minimum_jerk
-from contact_skills.robot.franka import STREAM_ERRORS, WORKSPACE_VIOLATION, FrankaConfig
-from contact_skills.robot.franka_fr3 import FR3Robot
-from contact_skills.robot.franka_sim import FrankaSim, HandPush, ensure_venv, sim_arm_mjcf
+from contact_skills.franka.base import STREAM_ERRORS, WORKSPACE_VIOLATION, FrankaConfig
+from contact_skills.franka.fr3 import FR3Robot
+from contact_skills.franka.rdt import RDTClient
+from contact_skills.franka.wrench_source import RDTWrench
 from contact_skills.robot.limits import CARTESIAN_VELOCITY_DISCONTINUITY, ERROR_NAMES
-from contact_skills.robot.panda import PANDA_Q_REST, build_panda
-from contact_skills.robot.rdt import RDTClient
-from contact_skills.robot.wrench_source import RDTWrench
 from contact_skills.runtime.execution import Execution, Outcome
-from contact_skills.spatial import quat_conj, quat_rotate
+from contact_skills.sim.franka_sim import FrankaSim, HandPush, ensure_venv, sim_arm_mjcf
+from contact_skills.sim.panda import PANDA_Q_REST, build_panda
 
 TCP = (0.0, 0.0, 0.1)  # a 10 cm tool along the flange axis: the backend must make it libfranka's EE
 

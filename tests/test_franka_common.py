@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from contact_skills.robot import franka as F
+from contact_skills.core.spatial import matrix_to_quat, quat_to_matrix
+from contact_skills.franka import base as F
+from contact_skills.franka.wrench_source import RobotWrench, shift_wrench
 from contact_skills.robot.limits import (
     CARTESIAN_ACCELERATION_DISCONTINUITY,
     CARTESIAN_VELOCITY_DISCONTINUITY,
 )
-from contact_skills.robot.wrench_source import RobotWrench, shift_wrench
-from contact_skills.spatial import matrix_to_quat, quat_to_matrix
 
 QS = np.roll(Rotation.random(20, random_state=3).as_quat(), 1, axis=-1)
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import gc
 import os
 
-from contact_skills.robot.franka_host import MotionSection
+from contact_skills.franka.host import MotionSection
 
 
 def test_a_hardened_motion_takes_what_it_reports_and_gives_it_all_back():
@@ -38,7 +38,7 @@ def test_without_hardening_the_host_is_left_as_it_is():
 def test_a_simulator_on_loopback_keeps_the_cpus_and_the_collector_still_stops():
     """A robot on loopback is a simulator on this host: the motion freezes the collector but
     leaves the scheduler and the CPU set, which the simulator's own loop needs."""
-    from contact_skills.robot.franka_host import is_loopback
+    from contact_skills.franka.host import is_loopback
 
     assert is_loopback("127.0.0.1") and is_loopback("::1") and is_loopback("localhost")
     assert not is_loopback("172.16.0.2") and not is_loopback("robot.local")

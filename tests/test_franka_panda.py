@@ -15,11 +15,11 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from contact_skills.robot.franka import FrankaConfig, Load
-from contact_skills.robot.franka_panda import PandaRobot
+from contact_skills.core.spatial import pose_to_transform
+from contact_skills.franka.base import FrankaConfig, Load
+from contact_skills.franka.panda import PandaRobot
 from contact_skills.robot.limits import CARTESIAN_VELOCITY_DISCONTINUITY
-from contact_skills.robot.panda import PANDA_Q_REST
-from contact_skills.spatial import pose_to_transform
+from contact_skills.sim.panda import PANDA_Q_REST
 
 # the Franka Hand's flange -> nominal EE in Desk: -45 deg about z, 0.1034 m along it
 F_T_NE = pose_to_transform([0, 0, 0.1034], [np.cos(-np.pi / 8), 0, 0, np.sin(-np.pi / 8)])

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from contact_skills.robot.ft_sensor import AXIA80_SAMPLE_RATES, SI_500_20, Axia80, deliver
+from contact_skills.sim.ft_sensor import AXIA80_SAMPLE_RATES, SI_500_20, Axia80, deliver
 
 U = np.array([1.0, -2.0, 3.0, 0.1, -0.2, 0.3])  # a step, N and Nm
 

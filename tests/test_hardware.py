@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from contact_skills import hardware as hw
-from contact_skills.robot.franka import FORCE_LIMIT_VIOLATION, WORKSPACE_VIOLATION
+from contact_skills.franka.base import FORCE_LIMIT_VIOLATION, WORKSPACE_VIOLATION
+from contact_skills.hardware import episodes as hw
 
 
 def test_robot_and_sensor_targets():

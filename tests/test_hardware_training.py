@@ -23,13 +23,13 @@ from test_franka_backend import (  # noqa: F401  (franka_sim: the fixture)
     franka_sim,
 )
 
-from contact_skills.hardware_training import TRAINING_CONDITION, train_on_robot
-from contact_skills.robot.franka import INTERRUPTED, FrankaConfig
-from contact_skills.robot.franka_fr3 import FR3Robot
+from contact_skills.franka.base import INTERRUPTED, FrankaConfig
+from contact_skills.franka.fr3 import FR3Robot
+from contact_skills.hardware.training import TRAINING_CONDITION, train_on_robot
 from contact_skills.robot.limits import CARTESIAN_VELOCITY_DISCONTINUITY, ERROR_NAMES
-from contact_skills.robot.panda import PANDA_Q_REST
 from contact_skills.runtime import get_task
-from contact_skills.store import Store
+from contact_skills.sim.panda import PANDA_Q_REST
+from contact_skills.storage.store import Store
 
 pytestmark = ON_FRANKA_SIM  # test_franka_backend.ON_FRANKA_SIM: why
 
@@ -108,7 +108,7 @@ def test_sac_trains_on_the_robot_through_a_reflex(franka_sim, tmp_path):
 
 _SIGINT_AT = """
 import os, signal, sys
-from contact_skills.robot.franka_backend import FrankaRobot
+from contact_skills.franka.backend import FrankaRobot
 begin, command, write_read = FrankaRobot._begin_motion, FrankaRobot.command, FrankaRobot._write_read
 seen = {"motions": 0, "cycles": 0, "after": None}
 def counted_begin(self):
@@ -129,7 +129,7 @@ def counted_write_read(self, *args, **kwargs):
     return write_read(self, *args, **kwargs)
 FrankaRobot._begin_motion, FrankaRobot.command = counted_begin, counted_command
 FrankaRobot._write_read = counted_write_read
-from contact_skills.cli import app
+from contact_skills.cli.app import app
 app()
 """
 
@@ -185,7 +185,7 @@ def _assert_stopped_smoothly(db: str, condition: str) -> list:
 def _assert_no_fci_error() -> None:
     """The simulator saw no FCI error: a new client finds the arm out of reflex, with no
     error of the last motion."""
-    from contact_skills.robot.franka import flags_set
+    from contact_skills.franka.base import flags_set
 
     with connect() as robot:
         fs = robot._robot.read_once()
@@ -233,7 +233,7 @@ def test_ctrl_c_during_train_on_the_robot_writes_a_checkpoint_and_it_resumes(fra
                                                                              tmp_path):
     from typer.testing import CliRunner
 
-    from contact_skills.cli import app
+    from contact_skills.cli.app import app
 
     dmp_id, db = _skill_at_ready(tmp_path, 1.0)
     run_dir = tmp_path / "run"
@@ -295,7 +295,7 @@ def test_train_on_the_robot_refuses_a_dmp_the_check_fails_before_connecting(tmp_
     at this address) and no run is made."""
     from typer.testing import CliRunner
 
-    from contact_skills.cli import app
+    from contact_skills.cli.app import app
 
     p0, q0 = np.array([0.3, 0.0, 0.4]), np.array([0.0, 1.0, 0.0, 0.0])
     dmp, db = _store_dmp(tmp_path, p0, q0, [0.0, 0.0, -0.01], duration=0.02, basis=10)
@@ -318,9 +318,9 @@ def test_a_policys_pre_flight_check_covers_every_stiffness_it_could_reach(tmp_pa
     connects (issue 28: only the initial stiffness was checked)."""
     from typer.testing import CliRunner
 
-    from contact_skills import hardware as hw
-    from contact_skills.check import check_dmp, check_stiffness_range
-    from contact_skills.cli import app
+    from contact_skills.cli.app import app
+    from contact_skills.hardware import episodes as hw
+    from contact_skills.runtime.check import check_dmp, check_stiffness_range
 
     p0, q0 = np.array([0.307, 0.0, 0.49]), np.array([0.0, 1.0, 0.0, 0.0])
     dmp_id, db = _store_dmp(tmp_path, p0, q0, [0.02, 0.0, 0.0], duration=1.0,

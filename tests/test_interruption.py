@@ -8,7 +8,7 @@ import signal
 
 import pytest
 
-from contact_skills.interruption import InterruptedAtRest, Interruption
+from contact_skills.core.interruption import InterruptedAtRest, Interruption
 
 
 def test_the_first_ctrl_c_is_a_request_the_second_an_interrupt():

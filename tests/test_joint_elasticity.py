@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from contact_skills.robot import panda
-from contact_skills.robot.mujoco_panda import SimulatedPanda
+from contact_skills.sim import panda
+from contact_skills.sim.mujoco_panda import SimulatedPanda
 
 DOWN = np.array([0.0, 1.0, 0.0, 0.0])  # TCP z pointing down (180 deg about x)
 STRIP_CONTACT_SPEED = 0.036
@@ -152,7 +152,7 @@ def test_bad_elasticity_inputs_are_refused():
 def test_apparent_mass_bounds_are_the_same_for_rigid_and_elastic_models():
     """The elastic model moves the rotors' inertia onto their own joints; the apparent mass
     with and without it (robot.dynamics) is the rigid model's."""
-    from contact_skills.robot.dynamics import apparent_mass
+    from contact_skills.sim.dynamics import apparent_mass
 
     got = {}
     for elastic in (False, True):

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from contact_skills import _kernels as K
-from contact_skills import spatial as S
+from contact_skills.core import kernels as K
+from contact_skills.core import spatial as S
 
 QS = np.roll(Rotation.random(50, random_state=11).as_quat(), 1, axis=-1)
 VS = np.random.default_rng(5).normal(size=(50, 3))

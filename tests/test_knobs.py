@@ -8,10 +8,10 @@ import math
 import pytest
 
 from contact_skills.dmp import ContactDMP
-from contact_skills.knobs import KNOBS, apply_knob, fit_options, knob, teacher_overrides
-from contact_skills.robot.ft_sensor import Axia80
-from contact_skills.robot.mujoco_panda import SimulatedPanda
+from contact_skills.experiments.knobs import KNOBS, apply_knob, fit_options, knob, teacher_overrides
 from contact_skills.runtime import TerminationRule, get_task
+from contact_skills.sim.ft_sensor import Axia80
+from contact_skills.sim.mujoco_panda import SimulatedPanda
 
 
 def _default(k) -> object:
@@ -29,7 +29,7 @@ def _default(k) -> object:
         return math.exp(-alpha_z)
     task = get_task(k.tasks[0])
     if k.where == "physics":  # every task's own default, and the Physics default, agree
-        from contact_skills.robot.physics import Physics
+        from contact_skills.sim.physics import Physics
 
         assert {get_task(t).n_substeps for t in k.tasks} == {getattr(Physics(), k.field)}
         return task.n_substeps

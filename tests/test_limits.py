@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from contact_skills import spatial
+from contact_skills.core import spatial
 from contact_skills.robot import limits as L
 
 DT = 1e-3

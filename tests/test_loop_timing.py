@@ -8,7 +8,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from contact_skills.robot.franka import CycleLog
+from contact_skills.franka.base import CycleLog
 from contact_skills.robot.loop_timing import (
     CONTROL_BUDGET,
     HISTOGRAM_EDGES_MS,

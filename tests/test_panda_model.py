@@ -6,8 +6,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from contact_skills.robot import panda
-from contact_skills.spatial import matrix_to_quat, orientation_error
+from contact_skills.core.spatial import matrix_to_quat, orientation_error
+from contact_skills.sim import panda
 
 # Franka's modified DH table (FCI documentation), written out again here on purpose: the test
 # must not trust the module's own table. Rows (a_{i-1}, d_i, alpha_{i-1}); last row is the flange.

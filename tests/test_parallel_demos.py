@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import pytest
 
-from contact_skills.experiments import STRIP, _demonstrations
+from contact_skills.experiments.pipeline import STRIP, _demonstrations
 from contact_skills.runtime.executor import ProcessExecutor, SerialExecutor
-from contact_skills.store import Store
+from contact_skills.storage.store import Store
 
 
 @pytest.mark.slow

@@ -16,9 +16,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from contact_skills.robot import panda
-from contact_skills.robot.mujoco_panda import SimulatedPanda
-from contact_skills.spatial import quat_conj, quat_mul, quat_to_rotvec
+from contact_skills.core.spatial import quat_conj, quat_mul, quat_to_rotvec
+from contact_skills.sim import panda
+from contact_skills.sim.mujoco_panda import SimulatedPanda
 from contact_skills.tasks import peg_in_hole as P
 
 SCENES = {"sectored": P.PegInHoleParams(), "single-mesh": P.SINGLE_MESH}

@@ -10,11 +10,11 @@ import pytest
 
 from recordings import recorded
 
+from contact_skills.core.spatial import quat_conj, quat_mul, quat_rotate, quat_to_rotvec
 from contact_skills.dmp import ContactDMP
-from contact_skills.robot.mujoco_panda import SimulatedPanda
 from contact_skills.runtime import FixedStiffness, Judgement, Outcome, get_task, run_trial
 from contact_skills.runtime.trials import trial_rng
-from contact_skills.spatial import quat_conj, quat_mul, quat_rotate, quat_to_rotvec
+from contact_skills.sim.mujoco_panda import SimulatedPanda
 from contact_skills.tasks import peg_in_hole as P
 
 TASK = P.PegInHole()

@@ -3,6 +3,7 @@ regeneration settings, real-robot episodes, and the migration of a version-1 dat
 
 from __future__ import annotations
 
+import importlib
 import math
 import sqlite3
 from dataclasses import replace
@@ -12,11 +13,11 @@ import pytest
 
 from recordings import recorded
 
-from contact_skills import persistence as P
-from contact_skills import store as store_mod
-from contact_skills.robot.ft_sensor import Axia80
 from contact_skills.runtime import FixedStiffness, TerminationRule, get_task, run_trials
-from contact_skills.store import Store, arrays_to_blob
+from contact_skills.sim.ft_sensor import Axia80
+from contact_skills.storage import persistence as P
+from contact_skills.storage import store as store_mod
+from contact_skills.storage.store import Store, arrays_to_blob
 
 K = (600.0,) * 3 + (13.0,) * 3
 # explicit, equal to the defaults: the trial is the usual one, but its settings go through the
@@ -187,3 +188,11 @@ def test_a_version_1_database_migrates_and_its_episodes_still_verify(tmp_path, p
         assert P.regenerate_record(s, 1).meta["verified"] == "the stored arrays"
     with Store(path) as s:  # reopening does not migrate again
         assert s.schema_version == 3 and len(s.list_episodes()) == 1
+
+
+def test_a_setting_stored_under_a_module_path_from_before_the_rehousing_still_decodes():
+    # A store written before issue 27 names the sensor model's dataclass by its old module.
+    stored = {"__dataclass__": "contact_skills.robot.ft_sensor:Axia80", "fields": {}}
+    assert P._decode(stored) == Axia80()
+    for old, new in P.RENAMED_MODULES.items():
+        assert old != new and importlib.import_module(new).__name__ == new

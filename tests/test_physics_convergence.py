@@ -5,10 +5,10 @@ from __future__ import annotations
 import mujoco
 import pytest
 
-from contact_skills import convergence as C
-from contact_skills.robot.physics import Physics
+from contact_skills.experiments import convergence as C
 from contact_skills.runtime import get_task
 from contact_skills.runtime.trials import start_trial
+from contact_skills.sim.physics import Physics
 
 
 @pytest.mark.parametrize("bad, message", [
@@ -22,8 +22,8 @@ def test_bad_settings_are_refused_with_the_field_named(bad, message):
 
 
 def test_a_trial_runs_at_the_settings_it_is_given():
-    from contact_skills.demos import make_demonstration
     from contact_skills.dmp import ContactDMP
+    from contact_skills.tasks.demos import make_demonstration
 
     task = get_task("peg-in-hole")
     dmp = ContactDMP.fit(make_demonstration(task, 0), 20)
@@ -73,9 +73,9 @@ def test_a_terminated_trial_is_compared_with_the_reference_over_its_contact(tmp_
     saved by the reference and compared against by another setting."""
     import pickle
 
-    from contact_skills.demos import make_demonstration
     from contact_skills.dmp import ContactDMP
     from contact_skills.tasks import adhesive_strip as A
+    from contact_skills.tasks.demos import make_demonstration
 
     path = tmp_path / "dmp.pkl"
     path.write_bytes(pickle.dumps(ContactDMP.fit(make_demonstration(A.NAME, 0), 100)))

@@ -11,10 +11,10 @@ from typer.testing import CliRunner
 
 from recordings import recorded
 
-from contact_skills import plots
-from contact_skills.cli import app
+from contact_skills.cli.app import app
+from contact_skills.experiments import plots
 from contact_skills.runtime.execution import EpisodeRecord, Outcome
-from contact_skills.store import Store
+from contact_skills.storage.store import Store
 
 runner = CliRunner()
 
@@ -85,8 +85,8 @@ def test_episode_figure_aligns_at_first_contact(tmp_path):
 def stored(tmp_path_factory):
     """A store with two real compact peg-in-hole episodes (a 100-basis DMP, fixed stiffness)."""
     from contact_skills.dmp import ContactDMP
-    from contact_skills.persistence import store_result
     from contact_skills.runtime import FixedStiffness, get_task, run_trials
+    from contact_skills.storage.persistence import store_result
 
     db = tmp_path_factory.mktemp("plot") / "cs.db"
     task, demo = get_task("peg-in-hole"), recorded("peg-in-hole")
@@ -126,7 +126,7 @@ def test_plot_command_writes_the_png(stored, tmp_path, monkeypatch):
 def test_plot_figure_of_a_stored_episode(stored):
     """The command's figure from a real episode: F_d is the DMP's reference at the stored
     cycles, K^p the fixed stiffness."""
-    from contact_skills.cli import _episode_series
+    from contact_skills.cli.app import _episode_series
 
     db, (a, _), results = stored
     with Store(db) as s:

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from contact_skills import plots
+from contact_skills.experiments import plots
 from contact_skills.runtime.execution import EpisodeRecord, Outcome
 
 PNG = b"\x89PNG"

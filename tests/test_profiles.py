@@ -3,7 +3,7 @@ peak rates the joint moves' duration is computed from."""
 
 import numpy as np
 
-from contact_skills.profiles import minimum_jerk, minimum_jerk_rate
+from contact_skills.core.profiles import minimum_jerk, minimum_jerk_rate
 
 
 def test_minimum_jerk_goes_from_rest_to_rest_and_its_derivative_matches_finite_differences():

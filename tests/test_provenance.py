@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from contact_skills import provenance as P
-from contact_skills.provenance import LIBRARIES, provenance, provenance_line
+from contact_skills.core import provenance as P
+from contact_skills.core.provenance import LIBRARIES, provenance, provenance_line
 
 KEYS = {"python", *LIBRARIES, "contact-skills", "cpu", "machine", "system", "commit", "dirty"}
 
@@ -43,7 +43,7 @@ def test_a_checkout_gives_the_commit_of_the_package_source():
 def test_outside_a_checkout_or_without_git_it_is_none(tmp_path, monkeypatch):
     # the package's files copied out of any checkout: no commit, no exception
     code = ("import json, sys; sys.path.insert(0, sys.argv[1]); "
-            "from contact_skills import provenance as P; "
+            "from contact_skills.core import provenance as P; "
             "print(json.dumps({**P.provenance(), 'file': P.__file__}))")
     pkg = tmp_path / "site" / "contact_skills"
     pkg.mkdir(parents=True)
@@ -68,9 +68,9 @@ def test_a_result_without_a_record_says_so():
 
 
 def test_the_cost_and_convergence_reports_open_with_it(tmp_path):
-    from contact_skills import convergence as C
-    from contact_skills import cost
-    from contact_skills.experiments import Settings
+    from contact_skills.experiments import convergence as C
+    from contact_skills.experiments import cost
+    from contact_skills.experiments.pipeline import Settings
 
     measured = {"cpu_per_trial": {"peg-in-hole": 1.0, "adhesive-strip": 2.0},
                 "cpu_per_step": 0.01, "sample": 2, "train_steps": 200}

@@ -9,7 +9,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from test_limits import DT, P0, Q0, py, smooth_motion
 
-from contact_skills import spatial
+from contact_skills.core import spatial
 from contact_skills.robot import limits as L
 from contact_skills.robot import rate_limiting as R
 from contact_skills.robot.command_path import CommandPath

@@ -34,13 +34,14 @@ import numpy as np
 import pytest
 
 import contact_skills
-from contact_skills.demonstration import Demonstration
+from contact_skills.core.demonstration import Demonstration
 from contact_skills.dmp import ContactDMP
-from contact_skills.experiments import Settings
-from contact_skills.robot.mujoco_panda import SimulatedPanda
+from contact_skills.experiments.pipeline import Settings
 from contact_skills.runtime import EpisodeRecord, FixedStiffness, TrialResult, run_trials
-from contact_skills.runtime.executor import ProcessExecutor, make_executor
+from contact_skills.runtime.engines import make_executor
+from contact_skills.runtime.executor import ProcessExecutor
 from contact_skills.runtime.ray_executor import MissingExtra, RayExecutor
+from contact_skills.sim.mujoco_panda import SimulatedPanda
 from contact_skills.tasks import peg_in_hole as P
 from contact_skills.tasks.teacher import GuidingPlan, record_demonstration
 
@@ -331,8 +332,8 @@ def test_execute_on_the_cluster_stores_the_episodes_a_local_run_stores(cluster, 
                                                                        tmp_path):
     from typer.testing import CliRunner
 
-    from contact_skills.cli import app
-    from contact_skills.store import Store
+    from contact_skills.cli.app import app
+    from contact_skills.storage.store import Store
 
     address, _ = cluster
     db = tmp_path / "cs.db"
@@ -363,7 +364,7 @@ def test_execute_on_the_cluster_stores_the_episodes_a_local_run_stores(cluster, 
 def test_execute_rejects_bad_executor_options_before_any_work(tmp_path, args, words):
     from typer.testing import CliRunner
 
-    from contact_skills.cli import app
+    from contact_skills.cli.app import app
 
     db = tmp_path / "none.db"
     result = CliRunner().invoke(app, ["execute", "--dmp", "1", "--stiffness", "600,13",
@@ -381,7 +382,7 @@ def test_execute_rejects_bad_executor_options_before_any_work(tmp_path, args, wo
 def test_train_rejects_bad_seed_options_before_any_work(tmp_path, args, words):
     from typer.testing import CliRunner
 
-    from contact_skills.cli import app
+    from contact_skills.cli.app import app
 
     db = tmp_path / "none.db"
     result = CliRunner().invoke(app, ["train", "--db", str(db), *args])
@@ -395,7 +396,7 @@ def test_train_seeds_run_as_ray_tasks_and_register_in_the_store(cluster, tmp_pat
     """Two short SAC runs at once on the cluster (about 30 s: torch and SB3 start in each
     worker)."""
     from contact_skills.rl.train import train_seeds
-    from contact_skills.store import Store
+    from contact_skills.storage.store import Store
 
     _, executor = cluster
     db = tmp_path / "cs.db"
@@ -431,7 +432,7 @@ def _stored_runs(db):
 
     import torch
 
-    from contact_skills.store import Store
+    from contact_skills.storage.store import Store
 
     out = {}
     with Store(db) as store:
@@ -451,9 +452,9 @@ def stopped_run(nodes, tmp_path_factory):
     """``(store, DMPs as the DMP stage gives them, run directory)``: the strip's DMP and seed 1's
     run stopped at its checkpoint of step 100, trained here without an environment process (no
     fork of this process, which Ray's threads run in)."""
-    from contact_skills.experiments import STRIP, _demonstrations, _dmp, _quiet, _sac_dmp
+    from contact_skills.experiments.pipeline import STRIP, _demonstrations, _dmp, _quiet, _sac_dmp
     from contact_skills.rl.train import train
-    from contact_skills.store import Store
+    from contact_skills.storage.store import Store
 
     settings, root = SAC, tmp_path_factory.mktemp("trainings")
     db = root / "stopped.db"
@@ -488,7 +489,7 @@ def test_reproduce_s_trainings_on_the_cluster_store_the_process_path_s_bit_for_b
 
     import torch  # noqa: F401  (loaded: the process path's process comes from the forkserver)
 
-    from contact_skills.experiments import BackgroundTraining
+    from contact_skills.experiments.pipeline import BackgroundTraining
 
     _, executor = cluster
     stopped, dmps, run_dir = stopped_run

@@ -15,7 +15,7 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from contact_skills.robot.rdt import (
+from contact_skills.franka.rdt import (
     CMD_BIAS,
     CMD_START,
     CMD_STOP,
@@ -26,7 +26,7 @@ from contact_skills.robot.rdt import (
     status_errors,
     unpack_record,
 )
-from contact_skills.robot.rdt_server import FakeRDTServer
+from contact_skills.franka.rdt_server import FakeRDTServer
 
 CPF = 1_000_000  # counts per N, the manual's example calibration (9610-05, Table 8.3)
 CPT = 1_000_000  # counts per Nm

@@ -2,7 +2,7 @@
 
 franka-sim runs from its own environment (built from the registry on first use) in its own
 process, stopped by its PID, with a simulated hand
-(:class:`~contact_skills.robot.franka_sim.HandPush`) that pushes the flange while the client runs
+(:class:`~contact_skills.sim.franka_sim.HandPush`) that pushes the flange while the client runs
 a torque motion, the guiding mode. A fake RDT sensor
 feeds a known wrench over loopback from a process of its own, as a real sensor streams on its
 own: in this process its thread would wait for the GIL that pylibfranka holds while it waits for
@@ -23,16 +23,16 @@ from rdt_process import CPF, CPT, rdt_sensor
 from test_franka_backend import JOINT_SPEED, running_sim
 from typer.testing import CliRunner
 
-from contact_skills.cli import app
-from contact_skills.recording import MAX_FILLED_GAP
-from contact_skills.robot.franka import FrankaConfig
-from contact_skills.robot.franka_fr3 import FR3Robot
-from contact_skills.robot.franka_sim import HandPush
-from contact_skills.robot.guiding import GUIDING_DAMPING
+from contact_skills.cli.app import app
+from contact_skills.franka.base import FrankaConfig
+from contact_skills.franka.fr3 import FR3Robot
+from contact_skills.franka.guiding import GUIDING_DAMPING
+from contact_skills.franka.wrench_source import shift_wrench
+from contact_skills.hardware.recording import MAX_FILLED_GAP
 from contact_skills.robot.interface import DT
-from contact_skills.robot.panda import PANDA_Q_REST, build_panda
-from contact_skills.robot.wrench_source import shift_wrench
-from contact_skills.store import Store
+from contact_skills.sim.franka_sim import HandPush
+from contact_skills.sim.panda import PANDA_Q_REST, build_panda
+from contact_skills.storage.store import Store
 
 # ON_FRANKA_SIM's reruns, more of them and further apart: a recording also needs the fake RDT
 # sensor's process to stream within the 10 ms staleness limit, and a clean-clone CI run on a

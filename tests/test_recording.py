@@ -19,24 +19,16 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from contact_skills.cli import app
-from contact_skills.demonstration import DemonstrationError
-from contact_skills.recording import (
-    KEY_POLL_CYCLES,
-    MAX_FILLED_GAP,
-    MAX_RECORDING,
-    Keyboard,
-    demonstration_from_samples,
-    record,
-)
-from contact_skills.robot.franka import (
+from contact_skills.cli.app import app
+from contact_skills.core.demonstration import DemonstrationError
+from contact_skills.franka.base import (
     FORCE_LIMIT_VIOLATION,
     WORKSPACE_VIOLATION,
     CycleLog,
     FrankaConfig,
     Guard,
 )
-from contact_skills.robot.guiding import (
+from contact_skills.franka.guiding import (
     BRAKE_DAMPING,
     BRAKE_RAMP,
     GUIDING_DAMPING,
@@ -44,14 +36,22 @@ from contact_skills.robot.guiding import (
     LIMIT_STIFFNESS,
     GuidingLaw,
 )
+from contact_skills.hardware.recording import (
+    KEY_POLL_CYCLES,
+    MAX_FILLED_GAP,
+    MAX_RECORDING,
+    Keyboard,
+    demonstration_from_samples,
+    record,
+)
 from contact_skills.robot.interface import DT, RobotState
 from contact_skills.robot.models import robot_model
-from contact_skills.robot.panda import PANDA_Q_REST
+from contact_skills.sim.panda import PANDA_Q_REST
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_franka_panda import LIB, TCP, Command, FakeRobot  # noqa: E402  (the Panda stand-in)
 
-from contact_skills.robot.franka_panda import PandaRobot  # noqa: E402
+from contact_skills.franka.panda import PandaRobot  # noqa: E402
 
 Q_Y90 = np.array([np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0])
 
@@ -375,7 +375,7 @@ class _Connected:
 
 def test_the_record_command_stores_what_was_recorded(tmp_path, monkeypatch):
     connect = _Connected(GuidedArm())
-    monkeypatch.setattr("contact_skills.hardware.connect", connect)
+    monkeypatch.setattr("contact_skills.hardware.episodes.connect", connect)
     db = tmp_path / "store.db"
     result = CliRunner().invoke(app, [
         "record", "adhesive-strip", "--robot", "fr3:10.0.0.2", "--ft", "robot", "--tcp",
@@ -393,10 +393,12 @@ def test_the_record_command_stores_nothing_after_ctrl_c_or_a_guard_stop(tmp_path
     db = tmp_path / "store.db"
     argv = ["record", "peg-in-hole", "--robot", "fr3:10.0.0.2", "--duration", "1",
             "--db", str(db)]
-    monkeypatch.setattr("contact_skills.hardware.connect", _Connected(GuidedArm(interrupt_at=20)))
+    monkeypatch.setattr("contact_skills.hardware.episodes.connect",
+                        _Connected(GuidedArm(interrupt_at=20)))
     result = CliRunner().invoke(app, argv)
     assert result.exit_code == 130 and "nothing stored" in result.output
-    monkeypatch.setattr("contact_skills.hardware.connect", _Connected(GuidedArm(error_at=20)))
+    monkeypatch.setattr("contact_skills.hardware.episodes.connect",
+                        _Connected(GuidedArm(error_at=20)))
     result = CliRunner().invoke(app, argv)
     assert result.exit_code == 1 and WORKSPACE_VIOLATION in result.output
     assert not db.exists()

@@ -19,7 +19,7 @@ from contact_skills.rl.policy import PolicyStiffness, load_policy, run_env_kwarg
 from contact_skills.rl.sac import PAPER_SAC, PaperSAC, paper_learning_rate
 from contact_skills.rl.train import train
 from contact_skills.runtime import FixedStiffness, get_task, run_trial, run_trials
-from contact_skills.store import Store
+from contact_skills.storage.store import Store
 from contact_skills.tasks import peg_in_hole as P
 
 FAST_ENV = {"policy_period": 100}  # 132 steps per peg episode: episodes end within a short run
@@ -158,6 +158,6 @@ def tmp_path_cache(tmp_path):
 
 
 def _demo_stub():
-    from contact_skills.examples import synthetic_demonstration
+    from contact_skills.core.examples import synthetic_demonstration
 
     return synthetic_demonstration(duration=2.0, rate=100.0)

@@ -24,12 +24,12 @@ from test_franka_backend import (  # noqa: F401  (franka_sim: the fixture)
 )
 from typer.testing import CliRunner
 
-from contact_skills import hardware as hw
-from contact_skills.cli import app
-from contact_skills.robot.franka_fr3 import FR3Robot
-from contact_skills.robot.panda import PANDA_Q_REST
-from contact_skills.robot.wrench_calibration import load_wrench_bias
-from contact_skills.spatial import quat_rotate
+from contact_skills.cli.app import app
+from contact_skills.core.spatial import quat_rotate
+from contact_skills.franka.fr3 import FR3Robot
+from contact_skills.franka.wrench_calibration import load_wrench_bias
+from contact_skills.hardware import episodes as hw
+from contact_skills.sim.panda import PANDA_Q_REST
 
 pytestmark = ON_FRANKA_SIM  # test_franka_backend.ON_FRANKA_SIM: why
 
@@ -93,8 +93,7 @@ def test_doctor_stops_at_its_host_time_limit_and_says_the_host_could_not_keep_up
     """A 30 s hold given 2.5 s of host time (issue 28: a slow host ran the doctor past 120 s,
     silent): it reports progress, stops at the limit, and the verdict says the hold was cut
     short and, by the robot's time per host second, whether the host kept up."""
-    from contact_skills import doctor
-
+    from contact_skills.hardware import doctor
     monkeypatch.setattr(doctor, "HOST_TIME_FACTOR", 0.0)
     monkeypatch.setattr(doctor, "HOST_TIME_GRACE", 2.5)
     result = CliRunner().invoke(app, ["robot", "doctor", "--robot", "fr3:127.0.0.1",
@@ -117,8 +116,7 @@ def test_libfranka_refusing_a_kernel_without_real_time_is_said_with_its_remedy(r
     """Without --no-realtime on this (stock) kernel libfranka raises its RealtimeException at
     connect; the line says what it means and names --no-realtime (issue 28: 'internal
     error')."""
-    from contact_skills import doctor
-
+    from contact_skills.hardware import doctor
     if doctor.realtime_support().realtime_kernel:
         pytest.skip("this kernel is real-time: libfranka does not refuse it")
     result = CliRunner().invoke(app, ["robot", "doctor", "--robot", "fr3:127.0.0.1",

@@ -13,11 +13,11 @@ import time
 import numpy as np
 import pytest
 
-from contact_skills.demonstration import Demonstration
+from contact_skills.core.demonstration import Demonstration
 from contact_skills.dmp import ContactDMP
-from contact_skills.experiments import Condition, Settings, run_condition, run_conditions
+from contact_skills.experiments.pipeline import Condition, Settings, run_condition, run_conditions
 from contact_skills.runtime.executor import MeteredExecutor, ProcessExecutor, SerialExecutor
-from contact_skills.store import Store
+from contact_skills.storage.store import Store
 from contact_skills.tasks import peg_in_hole as P
 
 SETTINGS = Settings.quick_mode(trials=2)

@@ -11,7 +11,6 @@ import pytest
 
 from contact_skills.dmp import Reference
 from contact_skills.rl.env import default_dmp
-from contact_skills.robot.replay import ReplayRobot
 from contact_skills.runtime import (
     Execution,
     Outcome,
@@ -20,6 +19,7 @@ from contact_skills.runtime import (
     get_task,
     run_trials,
 )
+from contact_skills.sim.replay import ReplayRobot
 
 STRIP = get_task("adhesive-strip")
 FREE, CONTACT = (2000.0, 40.0), (300.0, 10.0)

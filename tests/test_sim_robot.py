@@ -6,13 +6,14 @@ import mujoco
 import numpy as np
 import pytest
 
-from contact_skills.robot import limits, panda
+from contact_skills.core.spatial import orientation_error, quat_from_rotvec, quat_mul, quat_rotate
+from contact_skills.robot import limits
 from contact_skills.robot.command_path import CommandPath
-from contact_skills.robot.ft_sensor import Axia80
 from contact_skills.robot.interface import Robot, RobotState
 from contact_skills.robot.models import PANDA
-from contact_skills.robot.mujoco_panda import SimulatedPanda
-from contact_skills.spatial import orientation_error, quat_from_rotvec, quat_mul, quat_rotate
+from contact_skills.sim import panda
+from contact_skills.sim.ft_sensor import Axia80
+from contact_skills.sim.mujoco_panda import SimulatedPanda
 
 TAU_MAX = np.array(PANDA.tau_max)
 DQ_MAX = np.array(PANDA.dq_max)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from contact_skills import spatial as S
+from contact_skills.core import spatial as S
 
 RNG = np.random.default_rng(1234)
 

@@ -10,9 +10,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from contact_skills import store as store_mod
-from contact_skills.demonstration import Demonstration
-from contact_skills.store import (
+from contact_skills.core.demonstration import Demonstration
+from contact_skills.storage import store as store_mod
+from contact_skills.storage.store import (
     SCHEMA_VERSION,
     NotFoundError,
     Store,
@@ -262,7 +262,7 @@ def test_non_json_params_are_refused_before_writing(db):
 
 def test_contact_dmp_round_trip(db):
     t = np.arange(300) * 1e-3
-    from contact_skills.spatial import quat_from_rotvec
+    from contact_skills.core.spatial import quat_from_rotvec
 
     demo = Demonstration(t, np.column_stack([0.1 * t, np.sin(t), t**2]),
                          quat_from_rotvec(np.column_stack([t, 0 * t, 0.5 * t])),
@@ -361,7 +361,7 @@ def test_blob_helpers():
 def test_dmp_blob_carries_its_params(db, tmp_path):
     """One DMP format: the store's weights blob holds the params too, and a DMP file
     (persistence.save_dmp) is that blob."""
-    from contact_skills.persistence import load_dmp, save_dmp
+    from contact_skills.storage.persistence import load_dmp, save_dmp
 
     dmp = FakeDMP(7, seed=1)
     params, arrays = blob_to_dmp_arrays(dmp_arrays_to_blob(dmp.params, dmp.arrays))
@@ -382,8 +382,8 @@ def test_dmp_blob_carries_its_params(db, tmp_path):
         assert s.get_dmp_arrays(dmp_id)[0] == dmp.params  # read from the blob, not the column
     assert blob_to_dmp_arrays(blob)[0] == dmp.params
 
+    from contact_skills.core.examples import synthetic_demonstration
     from contact_skills.dmp import ContactDMP
-    from contact_skills.examples import synthetic_demonstration
 
     real = ContactDMP.fit(synthetic_demonstration(duration=1.0, rate=100.0), 10)
     save_dmp(tmp_path / "d" / "dmp.npz", real)
@@ -416,8 +416,7 @@ def test_find_demonstration_and_dmp(db):
 
 
 def test_cli_and_store_default_database_agree():
-    from contact_skills import cli
-
+    from contact_skills.cli import app as cli
     assert cli.DEFAULT_DB == store_mod.DEFAULT_DB
 
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import json
 
-from contact_skills.knobs import knob
-from contact_skills.report import errors_split
-from contact_skills.studies import FIDELITY_KNOBS, task_fidelity
+from contact_skills.experiments.knobs import knob
+from contact_skills.experiments.report import errors_split
+from contact_skills.experiments.studies import FIDELITY_KNOBS, task_fidelity
 
 
 def test_the_fidelity_knobs_are_declared():
@@ -25,8 +25,7 @@ def test_a_condition_counts_its_errors_by_whether_the_task_was_done(monkeypatch)
     """The summary of a condition splits its robot errors by the stored ``task_done``: done,
     not done, and episodes stored before results carried it; finished and terminated episodes
     are no errors."""
-    from contact_skills import experiments as E
-
+    from contact_skills.experiments import pipeline as E
     def row(i, outcome, done, success=False):
         info = {} if done is None else {"task_done": done}
         return {"id": i, "trial": i, "outcome": outcome, "reason": "cartesian_reflex",

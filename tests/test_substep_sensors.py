@@ -5,8 +5,8 @@ every sub-step, in tracking, holding after an error and hand guiding."""
 import mujoco
 import numpy as np
 
-from contact_skills.robot import panda
-from contact_skills.robot.mujoco_panda import SimulatedPanda
+from contact_skills.sim import panda
+from contact_skills.sim.mujoco_panda import SimulatedPanda
 
 
 class EverySubstep(SimulatedPanda):

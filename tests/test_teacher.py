@@ -10,9 +10,9 @@ import pytest
 
 from recordings import recorded
 
-from contact_skills.demos import make_demonstration
-from contact_skills.profiles import minimum_jerk
+from contact_skills.core.profiles import minimum_jerk
 from contact_skills.tasks import peg_in_hole as P
+from contact_skills.tasks.demos import make_demonstration
 from contact_skills.tasks.teacher import GuidingPlan, HumanArm, Waypoint
 
 DT = 1e-3

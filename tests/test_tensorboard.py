@@ -57,7 +57,7 @@ def test_cli_without_tensorboard_says_which_extra_in_one_line(tmp_path, monkeypa
 
     from typer.testing import CliRunner
 
-    from contact_skills.cli import app
+    from contact_skills.cli.app import app
 
     find_spec = importlib.util.find_spec
     monkeypatch.setattr(importlib.util, "find_spec",

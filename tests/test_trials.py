@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from contact_skills.dmp import ContactDMP, Reference
-from contact_skills.robot.mujoco_panda import SimulatedPanda
 from contact_skills.runtime import (
     EpisodeRecord,
     FixedStiffness,
@@ -23,6 +22,7 @@ from contact_skills.runtime import (
     run_trials,
 )
 from contact_skills.runtime.trials import shifted, trial_rng
+from contact_skills.sim.mujoco_panda import SimulatedPanda
 from contact_skills.tasks import peg_in_hole as P
 from contact_skills.tasks.teacher import GuidingPlan, record_demonstration
 

@@ -8,9 +8,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from contact_skills.hardware import load_bias, parse_ft
-from contact_skills.robot.panda import PANDA_Q_REST
-from contact_skills.robot.wrench_calibration import (
+from contact_skills.core.spatial import quat_mul, quat_rotate
+from contact_skills.franka.wrench_calibration import (
     MAX_REST_SPEED,
     POSE_OFFSETS_DEG,
     CalibrationError,
@@ -22,8 +21,9 @@ from contact_skills.robot.wrench_calibration import (
     joint_travel,
     load_wrench_bias,
 )
-from contact_skills.robot.wrench_source import RobotWrench, robot_wrench_in_tcp
-from contact_skills.spatial import quat_mul, quat_rotate
+from contact_skills.franka.wrench_source import RobotWrench, robot_wrench_in_tcp
+from contact_skills.hardware.episodes import load_bias, parse_ft
+from contact_skills.sim.panda import PANDA_Q_REST
 
 DOWN = np.array([0.0, 1.0, 0.0, 0.0])  # the tool pointing down (180 deg about x)
 DM, COM = 0.15, np.array([0.01, -0.02, 0.05])  # the mass the robot's model misses, TCP frame

@@ -2,7 +2,7 @@
 
 A Python implementation of Chang, Haninger et al., *Impedance Adaptation by Reinforcement
 Learning with Contact Dynamic Movement Primitives*, on a simulated Franka Panda. Conventions
-(units, frames, quaternion order) are stated once, in :mod:`contact_skills.spatial`; the layers
+(units, frames, quaternion order) are stated once, in :mod:`contact_skills.core.spatial`; the layers
 and the data flow of a trial are in ``docs/architecture.md``.
 
 Importing the package registers the Gymnasium environments (:data:`ENV_IDS`) with string entry
@@ -36,7 +36,7 @@ _register_envs()
 
 def __getattr__(name: str):  # lazy, so that ``import contact_skills`` stays light
     if name == "Demonstration":
-        from contact_skills.demonstration import Demonstration
+        from contact_skills.core.demonstration import Demonstration
 
         return Demonstration
     raise AttributeError(f"module 'contact_skills' has no attribute {name!r}")

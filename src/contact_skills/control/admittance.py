@@ -39,7 +39,7 @@ the frame in which the quaternion itself is expressed, the kinematics are
     q_{e,t+1} = exp(w_e dt / 2) * q_{e,t}
 
 and it is the exact inverse of eq. 7 (``w = 2 log(q_{t+1} * conj(q_t)) / dt``, as implemented by
-:func:`contact_skills.spatial.angular_velocity`; the tests check this). Right multiplication,
+:func:`contact_skills.core.spatial.angular_velocity`; the tests check this). Right multiplication,
 ``q_{e,t} * exp(w dt / 2)``, would instead read ``w`` in the rotated (commanded) frame. The rotation
 vector of ``q_e`` has the same coordinates in both frames (a rotation leaves its axis fixed), so the
 spring torque ``-K^o 2 log(q_e)`` is frame-unambiguous; only ``w_e`` and the wrench depend on it.
@@ -94,8 +94,8 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from contact_skills._kernels import jit, qexp, qlog, qmul, qnormalize, qrotate
 from contact_skills.control.gains import PAPER_LIMITS, GainLimiter
+from contact_skills.core.kernels import jit, qexp, qlog, qmul, qnormalize, qrotate
 
 __all__ = [
     "DEFAULT_K",

@@ -23,7 +23,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from contact_skills._kernels import jit
+from contact_skills.core.kernels import jit
 
 __all__ = ["DEFAULT_WRENCH_CUTOFF", "WrenchLowPass", "lowpass_coefficient", "lowpass_kernel"]
 

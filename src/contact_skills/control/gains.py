@@ -50,7 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from contact_skills._kernels import jit
+from contact_skills.core.kernels import jit
 
 __all__ = [
     "PAPER_LIMITS",

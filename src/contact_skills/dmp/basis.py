@@ -48,7 +48,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
-from contact_skills._kernels import jit
+from contact_skills.core.kernels import jit
 
 __all__ = [
     "DEFAULT_RIDGE",

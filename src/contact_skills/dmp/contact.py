@@ -18,7 +18,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from contact_skills.demonstration import Demonstration
+from contact_skills.core.demonstration import Demonstration
+from contact_skills.core.spatial import angular_velocity, quat_normalize
 from contact_skills.dmp import orientation, position, wrench
 from contact_skills.dmp.basis import (
     DEFAULT_RIDGE,
@@ -28,7 +29,6 @@ from contact_skills.dmp.basis import (
     forcing_gate,
     phase,
 )
-from contact_skills.spatial import angular_velocity, quat_normalize
 
 __all__ = [
     "MAX_ROLLOUT_SAMPLES",

@@ -9,9 +9,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from contact_skills.demonstration import Demonstration
+from contact_skills.core.demonstration import Demonstration
+from contact_skills.core.spatial import orientation_error
 from contact_skills.dmp.contact import ContactDMP
-from contact_skills.spatial import orientation_error
 
 __all__ = ["moving_end_demonstration", "reproduction_errors"]
 

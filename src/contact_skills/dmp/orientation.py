@@ -31,7 +31,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from contact_skills._kernels import jit, qconj, qexp, qlog, qmul, qnormalize
+from contact_skills.core.kernels import jit, qconj, qexp, qlog, qmul, qnormalize
+from contact_skills.core.spatial import angular_velocity, quat_conj, quat_mul, quat_to_rotvec
 from contact_skills.dmp.position import (
     boundary_velocities,
     run_integrator,
@@ -39,7 +40,6 @@ from contact_skills.dmp.position import (
     transformation_target,
     velocity_update,
 )
-from contact_skills.spatial import angular_velocity, quat_conj, quat_mul, quat_to_rotvec
 
 __all__ = [
     "ORIENTATION_FLOOR",

@@ -51,7 +51,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from contact_skills._kernels import jit
+from contact_skills.core.kernels import jit
 
 __all__ = [
     "POSITION_FLOOR",

@@ -75,6 +75,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from contact_skills.control.filters import DEFAULT_WRENCH_CUTOFF
 from contact_skills.control.gains import PAPER_LIMITS, GainLimits
+from contact_skills.core.spatial import orientation_error
 from contact_skills.dmp import ContactDMP
 from contact_skills.rl.reward import (
     COMPLETIONS,
@@ -87,7 +88,6 @@ from contact_skills.rl.reward import (
 from contact_skills.runtime.execution import Execution, Outcome
 from contact_skills.runtime.task import Task, get_task
 from contact_skills.runtime.trials import Trial, start_trial
-from contact_skills.spatial import orientation_error
 
 __all__ = ["DEFAULT_N_BASIS", "DEFAULT_POLICY_PERIOD", "ContactSkillEnv", "SkillEnv",
            "action_to_stiffness",
@@ -127,14 +127,14 @@ def _cache_dir(cache_dir: str | Path | None) -> Path:
 def default_dmp(task: str | Task, n_basis: int | None = None, *, seed: int = 0,
                 cache_dir: str | Path | None = None) -> ContactDMP:
     """A DMP fit to the task's own simulated demonstration
-    (:func:`contact_skills.demos.make_demonstration` with ``seed``), cached as a DMP file
-    (:func:`contact_skills.persistence.save_dmp`).
+    (:func:`contact_skills.tasks.demos.make_demonstration` with ``seed``), cached as a DMP file
+    (:func:`contact_skills.storage.persistence.save_dmp`).
 
     ``n_basis`` defaults to :data:`DEFAULT_N_BASIS`. The cache file is keyed by the task, the
     basis count, the demonstration seed and a hash of the task's parameters, waypoints and
     teacher (a changed scene makes a new demonstration).
     """
-    from contact_skills.persistence import load_dmp, save_dmp
+    from contact_skills.storage.persistence import load_dmp, save_dmp
 
     task = get_task(task)
     if n_basis is None:
@@ -146,7 +146,7 @@ def default_dmp(task: str | Task, n_basis: int | None = None, *, seed: int = 0,
     path = _cache_dir(cache_dir) / f"dmp-{task.name}-{n_basis}-seed{seed}-{key}.npz"
     if path.exists():
         return load_dmp(path)
-    from contact_skills.demos import make_demonstration
+    from contact_skills.tasks.demos import make_demonstration
 
     dmp = ContactDMP.fit(make_demonstration(task, seed), n_basis)
     save_dmp(path, dmp)
@@ -157,7 +157,8 @@ def resolve_dmp(dmp: ContactDMP | int | str | None, task: str | Task, *,
                 db: str | Path | None = None, n_basis: int | None = None,
                 cache_dir: str | Path | None = None) -> ContactDMP:
     """A :class:`ContactDMP` from an object, a store id (``db`` the database path; default
-    :data:`contact_skills.store.DEFAULT_DB`) or ``None`` (the task's :func:`default_dmp`)."""
+    :data:`contact_skills.storage.store.DEFAULT_DB`) or ``None`` (the task's
+    :func:`default_dmp`)."""
     if isinstance(dmp, ContactDMP):
         return dmp
     if dmp is None:
@@ -166,7 +167,7 @@ def resolve_dmp(dmp: ContactDMP | int | str | None, task: str | Task, *,
         dmp_id = int(dmp)
     except (TypeError, ValueError):
         raise ValueError(f"dmp must be a ContactDMP, a store id or None, got {dmp!r}") from None
-    from contact_skills.store import DEFAULT_DB, Store
+    from contact_skills.storage.store import DEFAULT_DB, Store
 
     with Store(DEFAULT_DB if db is None else db, create=False) as store:
         return store.get_dmp(dmp_id)
@@ -241,7 +242,7 @@ class SkillEnv(gym.Env):
     rolled out from there, its execution; the reset's ``info``) and :meth:`_judge` (the ended
     episode's ``outcome``, ``reason``, ``is_success`` and anything else for the last step's
     ``info``): :class:`ContactSkillEnv` (a simulated trial) and
-    :class:`contact_skills.hardware_training.RobotSkillEnv` (an episode on a real Franka).
+    :class:`contact_skills.hardware.training.RobotSkillEnv` (an episode on a real Franka).
 
     Parameters
     ----------

@@ -1,7 +1,7 @@
 r"""The paper's reward (eq. 29): tracking terms plus the completion term ``kappa`` (eq. 31).
 
-Equation numbers follow the package's convention (:mod:`contact_skills.spatial`: ``e^o`` is eq. 30;
-state and action, eqs. 27-28, are in :mod:`contact_skills.rl.env`).
+Equation numbers follow the package's convention (:mod:`contact_skills.core.spatial`: ``e^o`` is eq.
+30; state and action, eqs. 27-28, are in :mod:`contact_skills.rl.env`).
 
 .. math::
 
@@ -10,7 +10,7 @@ state and action, eqs. 27-28, are in :mod:`contact_skills.rl.env`).
     \qquad L(x) = 1 - x / \sqrt{3}
 
 with ``|.|`` the Euclidean norm of the 3-vector, ``e^o`` the orientation error of eq. 30
-(:func:`contact_skills.spatial.orientation_error`) and ``kappa`` (eq. 31) 100 when the task
+(:func:`contact_skills.core.spatial.orientation_error`) and ``kappa`` (eq. 31) 100 when the task
 finished, -50 when it was terminated, -100 on a robot error and 0 while it runs.
 
 What "finished" means is a choice (:data:`COMPLETIONS`). The paper's is the movement's: "if the
@@ -38,8 +38,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import ArrayLike
 
+from contact_skills.core.spatial import orientation_error
 from contact_skills.runtime.execution import Outcome, TerminationRule
-from contact_skills.spatial import orientation_error
 
 __all__ = ["COMPLETIONS", "PAPER_REWARD", "REWARD_SCALES", "RewardParams", "kappa", "reward",
            "reward_terms", "scaled_to_termination"]

@@ -5,7 +5,7 @@ A run lives in ``run_dir``::
     config.json                  what was trained (task, steps, seed, envs, env settings, SAC,
                                  the learner: ``algo``, ``"sac"`` when absent)
     dmp.npz                      the DMP the run executes, as a DMP file
-                                 (:func:`contact_skills.persistence.save_dmp`), so that a
+                                 (:func:`contact_skills.storage.persistence.save_dmp`), so that a
                                  resume and an evaluation use the same one
     learning_curve.csv           step, episode, ret, success, length: one row per episode
     checkpoints/model_<step>.zip     policy, critics, optimisers, step count (``model.save``)
@@ -29,14 +29,14 @@ seed (:mod:`contact_skills.rl.env`), all distinct. With ``envs = 1`` the environ
 a subprocess (``subprocess=True``) so that the learner's gradient steps overlap its simulation
 (:class:`contact_skills.rl.sac.OverlappedTraining`).
 
-On a real robot (``robot_env``, :mod:`contact_skills.hardware_training`) the environment runs in
+On a real robot (``robot_env``, :mod:`contact_skills.hardware.training`) the environment runs in
 this process, one robot episode per episode, and nothing may pause an episode: the robot expects a
 command every millisecond and stops the motion after 20 lost ones
 (``communication_constraints_violation``), while one gradient step takes tens of milliseconds and
 a checkpoint far more. So SAC updates after each episode instead of after each step, as many
 updates as the episode had steps (:data:`BETWEEN_EPISODES`: the same number of updates, on the
 arm at rest), and checkpoints wait for the end of an episode. Ctrl-C there
-(:class:`~contact_skills.interruption.InterruptedAtRest`, raised by the environment between
+(:class:`~contact_skills.core.interruption.InterruptedAtRest`, raised by the environment between
 episodes) writes a checkpoint of the run as it is before the run stops
 (:class:`TrainingInterrupted`); the run's config keeps the robot's settings (``robot``), and a
 resume must give the same.
@@ -77,12 +77,12 @@ from typing import Any
 
 import numpy as np
 
+from contact_skills.core.interruption import InterruptedAtRest
 from contact_skills.dmp import ContactDMP
-from contact_skills.interruption import InterruptedAtRest
-from contact_skills.persistence import atomic_write, load_dmp, save_dmp, write_text
 from contact_skills.rl.env import DEFAULT_POLICY_PERIOD, ContactSkillEnv, resolve_dmp
 from contact_skills.runtime.executor import process_tree_cpu_seconds
 from contact_skills.runtime.task import Task, get_task
+from contact_skills.storage.persistence import atomic_write, load_dmp, save_dmp, write_text
 
 __all__ = ["BETWEEN_EPISODES", "EnvFactory", "MissingExtra", "RunInfo", "SeedRun",
            "TrainingInterrupted", "require_tensorboard", "train", "train_seeds"]
@@ -94,7 +94,7 @@ BETWEEN_EPISODES: dict[str, Any] = {"train_freq": (1, "episode"), "gradient_step
 per environment step it took."""
 EnvFactory = Callable[[dict[str, Any], ContactDMP], Any]
 """Makes a run's in-process environment from its config (with its ``run_id`` when it is in a
-store) and its DMP (a robot's: :class:`contact_skills.hardware_training.RobotTraining`)."""
+store) and its DMP (a robot's: :class:`contact_skills.hardware.training.RobotTraining`)."""
 
 
 @dataclass
@@ -222,7 +222,7 @@ class SeedRun:
 def _train_seed(job: SeedRun) -> RunInfo:
     if job.db is None:
         return train(seed=job.seed, run_dir=job.run_dir, **job.kwargs)
-    from contact_skills.store import Store
+    from contact_skills.storage.store import Store
 
     with Store(job.db, create=False) as store:
         return train(seed=job.seed, run_dir=job.run_dir, store=store, **job.kwargs)
@@ -242,7 +242,7 @@ def train_seeds(task: str, dmp: ContactDMP | int | None, seeds: list[int], run_r
     :class:`RunInfo` as it finishes. Returns the runs in the order of ``seeds``. A run
     interrupted here resumes on its own (:func:`train` with its ``run_dir`` or ``run_id``).
     """
-    from contact_skills.runtime.executor import executor_for
+    from contact_skills.runtime.engines import executor_for
 
     seeds = [int(s) for s in seeds]
     if not seeds or len(set(seeds)) != len(seeds):
@@ -312,8 +312,8 @@ def train(task: str | Task | None = None, dmp: ContactDMP | int | None = None, *
     run_dir
         The run's directory (module docstring); required unless the store knows ``run_id``.
     store, run_id
-        A :class:`contact_skills.store.Store` to register the run, its checkpoints and learning
-        curve in; ``run_id`` resumes that run.
+        A :class:`contact_skills.storage.store.Store` to register the run, its checkpoints and
+        learning curve in; ``run_id`` resumes that run.
     progress
         Called with a dict (``step, total_steps, episodes, ret, success, length, outcome,
         reason``) after every episode and ``{"checkpoint": path, "step": ...}`` after every

@@ -16,7 +16,7 @@ The cycle, as with ``franka::Robot::control`` and a ``CartesianPose`` callback a
         if state.error is not None:     # libfranka would throw a ControlException
             break
 
-Units and frames (see :mod:`contact_skills.spatial` for the conventions)
+Units and frames (see :mod:`contact_skills.core.spatial` for the conventions)
 -------------------------------------------------------------------------
 - Poses are of the tool centre point ``TCP`` in the robot base frame ``O``: position ``p`` (m),
   unit quaternion ``q`` scalar first ``(w, x, y, z)``. libfranka's ``O_T_EE`` with ``EE = TCP``.

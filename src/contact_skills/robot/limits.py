@@ -69,7 +69,7 @@ One implementation
 ------------------
 :class:`FCILimitChecker` (a stream, one command at a time, as the robot sees it) and
 :func:`check_trajectory` (a whole trajectory, for the pre-flight check of
-:mod:`contact_skills.check`) run the same compiled per-cycle kernel, so the two cannot drift
+:mod:`contact_skills.runtime.check`) run the same compiled per-cycle kernel, so the two cannot drift
 apart. libfranka's rate limiter, which the paper ran with switched off, is in
 :mod:`.rate_limiting`.
 """
@@ -83,7 +83,7 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from contact_skills._kernels import qconj, qlog, qmul
+from contact_skills.core.kernels import qconj, qlog, qmul
 from contact_skills.robot._layout import Layout
 from contact_skills.robot.interface import DT
 from contact_skills.robot.models import PANDA, FrankaLimits, robot_model

@@ -1,6 +1,6 @@
 """The health of a 1 kHz loop on a real Franka: statistics of its cycles, and whether they are fit.
 
-:class:`~contact_skills.robot.franka.CycleLog` keeps, for every cycle of a motion, the host's
+:class:`~contact_skills.franka.base.CycleLog` keeps, for every cycle of a motion, the host's
 monotonic time when the robot's state arrived (``wall``), when the command answering the previous
 state was written (``sent``), the robot's own period since its previous state (``period``: a
 multiple of 1 ms, more than one when cycles were lost) and the robot's
@@ -105,7 +105,7 @@ def loop_timing(wall: ArrayLike, sent: ArrayLike, period: ArrayLike, success_rat
     unlogged_runs
         Runs of lost cycles that no state reports: a motion the robot stopped for
         :data:`LOST_IN_A_ROW_STOP` lost commands ends in that run, and the state after it never
-        comes (:meth:`~contact_skills.robot.franka.CycleLog.stopped`). They count in
+        comes (:meth:`~contact_skills.franka.base.CycleLog.stopped`). They count in
         ``lost_cycles`` and ``longest_lost_run``.
 
     Returns

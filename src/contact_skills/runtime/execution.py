@@ -30,7 +30,7 @@ gain limiter's stiffness, and the filter's output live in those objects. Steps 1
 recording run in one compiled call per cycle (:func:`_cycle`) that works in place on the objects'
 arrays, so the loop costs one dispatch per cycle; the robot is driven only through its
 :class:`~contact_skills.robot.interface.Robot` interface. The pre-flight check
-(:mod:`contact_skills.check`) runs this same class on a robot that replays a wrench, so its
+(:mod:`contact_skills.runtime.check`) runs this same class on a robot that replays a wrench, so its
 commanded poses are the loop's. The robot must already be at the reference's start pose.
 """
 
@@ -45,7 +45,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from contact_skills._kernels import jit, qconj, qmul
 from contact_skills.control.admittance import (
     DEFAULT_M,
     AdmittanceController,
@@ -54,6 +53,7 @@ from contact_skills.control.admittance import (
 )
 from contact_skills.control.filters import DEFAULT_WRENCH_CUTOFF, WrenchLowPass, lowpass_kernel
 from contact_skills.control.gains import PAPER_LIMITS, GainLimiter, GainLimits, limit_gains_kernel
+from contact_skills.core.kernels import jit, qconj, qmul
 from contact_skills.dmp import Reference
 from contact_skills.robot.interface import Robot
 

@@ -10,9 +10,9 @@ Process start method: ``fork`` is fast and needs no re-import of ``__main__`` (s
 deadlock the children; once torch is imported the pool uses ``forkserver`` instead.
 
 The Ray executor (:class:`contact_skills.runtime.ray_executor.RayExecutor`, the optional ``ray``
-extra) runs the jobs as tasks on a Ray cluster; :func:`make_executor` builds any of them by name.
-An executor holding resources (a local Ray instance) releases them on :meth:`Executor.close`, or
-at the end of a ``with`` block.
+extra) runs the jobs as tasks on a Ray cluster; :func:`contact_skills.runtime.engines.make_executor`
+builds any of them by name. An executor holding resources (a local Ray instance) releases them on
+:meth:`Executor.close`, or at the end of a ``with`` block.
 
 CPU-seconds: :class:`MeteredExecutor` wraps any executor and counts the CPU time its jobs take in
 the processes that run them (each job reports its own ``time.process_time()`` delta), so that a
@@ -38,12 +38,9 @@ from concurrent.futures import as_completed
 from dataclasses import dataclass
 from typing import Generic, TypeVar
 
-__all__ = ["ENGINES", "CpuUse", "Executor", "MeteredExecutor", "ProcessExecutor",
-           "SerialExecutor", "count_reused", "executor_for", "make_executor",
-           "default_sigterm", "process_tree_cpu_seconds"]
+__all__ = ["CpuUse", "Executor", "MeteredExecutor", "ProcessExecutor",
+           "SerialExecutor", "count_reused", "default_sigterm", "process_tree_cpu_seconds"]
 
-ENGINES = ("processes", "ray")
-"""The names :func:`make_executor` knows: local worker processes, or Ray tasks."""
 
 J = TypeVar("J")
 R = TypeVar("R")
@@ -181,41 +178,6 @@ class _Interruptible(Generic[J, R]):
             return self.fn(job)
         finally:
             signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-@contextlib.contextmanager
-def executor_for(workers: int | Executor = 1) -> Iterator[Executor]:
-    """:func:`make_executor` of ``workers`` for a ``with`` block, closed at its end only if it
-    was made here: a caller's own executor (its pool kept for the next call) stays open."""
-    executor = make_executor(workers)
-    try:
-        yield executor
-    finally:
-        if executor is not workers:
-            executor.close()
-
-
-def make_executor(workers: int | Executor = 1, *, engine: str = "processes",
-                  address: str | None = None) -> Executor:
-    """An executor by name, or ``workers`` itself if it is one.
-
-    ``engine="processes"``: ``workers`` processes (1: serial, in this process). ``engine="ray"``:
-    Ray tasks on the cluster at ``address``, or without one on a local Ray instance of
-    ``workers`` CPUs (with an address the cluster's nodes say how many CPUs there are).
-    """
-    if isinstance(workers, Executor):
-        return workers
-    if int(workers) < 1:
-        raise ValueError(f"need workers >= 1, got {workers}")
-    if engine not in ENGINES:
-        raise ValueError(f"unknown executor {engine!r}; choose one of {', '.join(ENGINES)}")
-    if engine == "ray":
-        from contact_skills.runtime.ray_executor import RayExecutor
-
-        return RayExecutor(address, num_cpus=None if address is not None else int(workers))
-    if address is not None:
-        raise ValueError(f"a Ray address ({address}) needs the Ray executor")
-    return SerialExecutor() if int(workers) == 1 else ProcessExecutor(int(workers))
 
 
 def _process_id() -> str:

@@ -25,13 +25,14 @@ from numpy.typing import ArrayLike
 
 from contact_skills.control.filters import DEFAULT_WRENCH_CUTOFF
 from contact_skills.dmp import ContactDMP, Reference
+from contact_skills.runtime.engines import executor_for
 from contact_skills.runtime.execution import EpisodeRecord, Execution, Outcome, TerminationRule
-from contact_skills.runtime.executor import Executor, executor_for
+from contact_skills.runtime.executor import Executor
 from contact_skills.runtime.stiffness import StiffnessSource
 from contact_skills.runtime.task import Task, TrialSample
 
 if TYPE_CHECKING:
-    from contact_skills.robot.physics import Physics
+    from contact_skills.sim.physics import Physics
 
 __all__ = ["ERROR_IS_FAILURE", "Trial", "TrialResult", "TrialSet", "compile_kernels",
            "failure_label", "run_trial", "run_trial_sets", "run_trials", "shifted", "start_trial",
@@ -150,11 +151,11 @@ def start_trial(task: Task, dmp: ContactDMP, K0: ArrayLike, *, seed: int, trial:
     where the re-targeted movement starts). ``offset`` is the paper's shifted base frame: the
     reference and the robot's start move, the fixture does not. ``error_is_failure``: see
     :data:`ERROR_IS_FAILURE`. ``physics`` replaces the scene's numerical settings (sub-steps,
-    integrator, solver; :class:`~contact_skills.robot.physics.Physics`); ``None`` keeps the
+    integrator, solver; :class:`~contact_skills.sim.physics.Physics`); ``None`` keeps the
     task's.
     """
     from contact_skills.robot.limits import FCILimitChecker
-    from contact_skills.robot.mujoco_panda import SimulatedPanda
+    from contact_skills.sim.mujoco_panda import SimulatedPanda
 
     sample = task.sample_trial(trial_rng(seed, trial), nominal=nominal)
     off = np.asarray(offset, dtype=float).reshape(3)
@@ -193,7 +194,7 @@ def compile_kernels(tasks: Iterable[Task]) -> None:
     afterwards (the executor's workers, a background training) inherit them compiled. In a
     fresh checkout every process otherwise compiled them itself, several at once on the same
     cores (the quick reproduce spent about 190 CPU-seconds so on 2 cores)."""
-    from contact_skills.demonstration import Demonstration
+    from contact_skills.core.demonstration import Demonstration
     from contact_skills.runtime.stiffness import FixedStiffness
 
     for task in tasks:

@@ -510,7 +510,7 @@ def build_spec(params: AdhesiveStripParams, sample: TrialSample | None = None,
                base_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)):
     """The whole scene: Panda, F/T sensor, ball tool and the fixture with the strip (displaced by
     ``sample``)."""
-    from contact_skills.robot.panda import ball_tool, build_scene
+    from contact_skills.sim.panda import ball_tool, build_scene
 
     mu = params.friction if sample is None else sample.friction
     r = params.ball_diameter / 2

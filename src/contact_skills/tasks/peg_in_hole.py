@@ -327,7 +327,7 @@ def demonstration_waypoints(params: PegInHoleParams) -> list:
 def build_spec(params: PegInHoleParams, sample: TrialSample | None = None,
                base_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)):
     """The whole scene: Panda, F/T sensor, peg, and the fixture (displaced by ``sample``)."""
-    from contact_skills.robot.panda import build_scene
+    from contact_skills.sim.panda import build_scene
 
     spec = build_scene(tool=None, tcp_pos=(0.0, 0.0, params.peg_length), base_pos=base_offset,
                        timestep=1e-3 / N_SUBSTEPS,

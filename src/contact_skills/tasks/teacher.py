@@ -41,9 +41,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.signal import butter, sosfiltfilt
 
-from contact_skills.demonstration import Demonstration
-from contact_skills.profiles import minimum_jerk, minimum_jerk_rate
-from contact_skills.spatial import (
+from contact_skills.core.demonstration import Demonstration
+from contact_skills.core.profiles import minimum_jerk, minimum_jerk_rate
+from contact_skills.core.spatial import (
     quat_conj,
     quat_from_rotvec,
     quat_make_continuous,
@@ -267,7 +267,7 @@ def record_demonstration(robot, plan: GuidingPlan, *, task: str, notes: str = ""
     """Let the person guide ``robot`` through ``plan`` and record what the robot measures.
 
     ``robot`` must support hand guiding (``hand_guide_step(wrench, point)``, e.g.
-    :class:`~contact_skills.robot.mujoco_panda.SimulatedPanda`) and start at rest at the plan's
+    :class:`~contact_skills.sim.mujoco_panda.SimulatedPanda`) and start at rest at the plan's
     start pose. Every 1 ms the measured TCP pose and the flange F/T wrench are recorded (as the
     paper's recorder does at 1 kHz), then the person's wrench, about the TCP, is applied on the
     robot side of the sensor for one cycle. ``progress(i, n)`` is called now and then.

@@ -1,0 +1,821 @@
+"""``report.md``: the paper's Table I with our numbers beside it, and everything behind them.
+
+:func:`write_report` reads only the results dictionary of
+:func:`contact_skills.experiments.pipeline.reproduce` (also saved as ``results.json``), so a report
+can be rewritten from a saved run. Every sentence that compares us with the paper is computed from
+the numbers (rank orders, 95 % Wilson intervals, the offset's effect per method), none is written in
+advance.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from itertools import pairwise
+from pathlib import Path
+from typing import Any
+
+from contact_skills.core.provenance import provenance_line
+
+__all__ = ["PAPER_PEG", "PAPER_STRIP", "errors_split", "knob_value", "summary_paragraph",
+           "table_rows", "wilson", "write_fidelity_report", "write_report"]
+
+PAPER_PEG = {100: 0.92, 1_000: 0.79, 10_000: 0.50}
+"""Table I, peg-in-hole: success by basis count (100 trials each)."""
+PAPER_STRIP = {"original": {"low": 0.00, "middle": 0.72, "high": 0.96, "SAC": 0.97},
+               "offset": {"low": 0.00, "middle": 0.61, "high": 0.73, "SAC": 0.93}}
+"""Table I, adhesive strip: success per method, original and with the 1 mm shift."""
+_METHODS = ("low", "middle", "high", "SAC")
+_STIFF = {"low": "(50, 0.5)", "middle": "(605, 13)", "high": "(2000, 40)", "SAC": ""}
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % Wilson score interval of ``k`` successes in ``n`` trials."""
+    if n <= 0:
+        return float("nan"), float("nan")
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return max(0.0, c - h), min(1.0, c + h)
+
+
+def difference_interval(k1: int, n1: int, k2: int, n2: int,
+                        z: float = 1.96) -> tuple[float, float]:
+    """95 % interval of the difference of two success rates, ``k1/n1 - k2/n2``: Newcombe's
+    hybrid score interval from the two :func:`wilson` intervals (Newcombe 1998, *Statistics in
+    Medicine* 17, method 10). Unpaired, so conservative for rates on the same trials."""
+    if n1 <= 0 or n2 <= 0:
+        return float("nan"), float("nan")
+    p1, p2 = k1 / n1, k2 / n2
+    (l1, u1), (l2, u2) = wilson(k1, n1, z), wilson(k2, n2, z)
+    d = p1 - p2
+    return (d - math.sqrt((p1 - l1) ** 2 + (u2 - p2) ** 2),
+            d + math.sqrt((u1 - p1) ** 2 + (p2 - l2) ** 2))
+
+
+def paired_counts(a: Sequence[bool], b: Sequence[bool]) -> tuple[int, int, int]:
+    """Of the trial pairs ``(a[i], b[i])``, how many only ``a`` succeeded in, how many only
+    ``b``, and how many pairs there are."""
+    if len(a) != len(b):
+        raise ValueError(f"paired trials need equal lengths, got {len(a)} and {len(b)}")
+    a_only = sum(x and not y for x, y in zip(a, b, strict=True))
+    b_only = sum(y and not x for x, y in zip(a, b, strict=True))
+    return a_only, b_only, len(a)
+
+
+def paired_trials(a: Mapping[str, Any], b: Mapping[str, Any]) -> tuple[list[bool], list[bool]]:
+    """Two rows' trial successes, paired: trial ``i`` of a demonstration in ``a`` with trial
+    ``i`` of the same demonstration in ``b``. A row's ``trial_successes`` run in the order of its
+    ``per_demo`` blocks; a SAC row has one block per training seed and demonstration, each paired
+    with the baseline's block of that demonstration, and a demonstration the baseline did not run
+    on (``baseline_demos``) is left out. Empty if either row lacks its trials' successes."""
+    def blocks(row: Mapping[str, Any]) -> list[tuple[int, list[bool]]]:
+        flags, out, i = list(row.get("trial_successes", ())), [], 0
+        for d in row.get("per_demo", ()):
+            out.append((d["demo_seed"], flags[i:i + d["n"]]))
+            i += d["n"]
+        return out if flags and i == len(flags) else []
+
+    theirs = dict(blocks(b))
+    pairs = [(mine, theirs[demo]) for demo, mine in blocks(a)
+             if len(theirs.get(demo, ())) == len(mine)]
+    return ([x for mine, _ in pairs for x in mine], [y for _, other in pairs for y in other])
+
+
+def sign_test(a_only: int, b_only: int) -> float:
+    """Exact two-sided sign test (McNemar's exact test) of the discordant pairs: the chance of a
+    split at least this uneven if either side were as likely to win each pair."""
+    n, m = a_only + b_only, min(a_only, b_only)
+    if n == 0:
+        return 1.0
+    return min(1.0, 2 * sum(math.comb(n, i) for i in range(m + 1)) / 2 ** n)
+
+
+def _pct(x: float) -> str:
+    return "n/a" if x is None or math.isnan(x) else f"{100 * x:.0f} %"
+
+
+def _ours(r: Mapping[str, Any] | None) -> str:
+    if r is None or not r.get("n"):
+        return "not run"
+    lo, hi = wilson(r["successes"], r["n"])
+    text = f"**{_pct(r['success_rate'])}** ({r['successes']}/{r['n']}; {_pct(lo)}-{_pct(hi)})"
+    if len(r.get("per_train_seed", ())) > 1:
+        text += (f"; training seeds {_pct(r['train_rate_min'])}-{_pct(r['train_rate_max'])}, "
+                 f"sd {100 * r['train_rate_sd']:.0f} pts")
+    # a SAC row's per_demo holds one entry per training seed and demonstration: a spread
+    # "across demos" of one demonstration would be the seeds' again
+    if len({d["demo_seed"] for d in r.get("per_demo", ())}) > 1:
+        what = "demos" if len(r.get("per_train_seed", ())) <= 1 else "demo x training seed"
+        text += (f"; {what} {_pct(r['rate_min'])}-{_pct(r['rate_max'])}, "
+                 f"sd {100 * r['rate_sd']:.0f} pts")
+    return text
+
+
+def _strip_cells(results: Mapping[str, Any]) -> dict[tuple[str, str], Mapping[str, Any]]:
+    """(method, "original" | "offset") -> condition summary."""
+    rows = list(results["strip"]) + list(results["sac"]["evaluations"])
+    out = {}
+    for r in rows:
+        if r["offset_y"] in (0.0, 0.001):
+            out[(r["method"], "original" if r["offset_y"] == 0 else "offset")] = r
+    return out
+
+
+def table_rows(results: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """Every cell of Table I: ``group``, ``key``, ``paper``, ``ours`` (summary or ``None``)."""
+    peg = {r["n_basis"]: r for r in results["peg"]}
+    cells = _strip_cells(results)
+    rows = [{"group": "peg", "key": n, "paper": p, "ours": peg.get(n)}
+            for n, p in PAPER_PEG.items()]
+    for where in ("original", "offset"):
+        rows += [{"group": where, "key": m, "paper": PAPER_STRIP[where][m],
+                  "ours": cells.get((m, where))} for m in _METHODS]
+    return rows
+
+
+def _order(items: Sequence[tuple[Any, float]]) -> str:
+    """``"a > b = c"``: items sorted by value, ties (equal values) joined by ``=``."""
+    s = sorted(items, key=lambda kv: -kv[1])
+    text = str(s[0][0])
+    for (_, prev), (k, v) in pairwise(s):
+        text += (" = " if abs(v - prev) < 1e-12 else " > ") + str(k)
+    return text
+
+
+def _concordance(paper: Sequence[float], ours: Sequence[float]) -> tuple[int, int]:
+    """Pairs ordered the same way in both (ties in either count as not discordant only if tied
+    in both) and the number of pairs the paper orders strictly."""
+    same = total = 0
+    for i in range(len(paper)):
+        for j in range(i + 1, len(paper)):
+            dp = paper[i] - paper[j]
+            if abs(dp) < 1e-12:
+                continue
+            total += 1
+            if (ours[i] - ours[j]) * dp > 0:
+                same += 1
+    return same, total
+
+
+def summary_paragraph(results: Mapping[str, Any]) -> str:
+    """One paragraph on where we agree with the paper and where not, from the numbers."""
+    rows = [r for r in table_rows(results) if r["ours"] is not None and r["ours"].get("n")]
+    if not rows:
+        return "No condition of Table I has been run yet."
+    parts = []
+    inside = [r for r in rows if wilson(r["ours"]["successes"], r["ours"]["n"])[0] - 1e-9
+              <= r["paper"] <= wilson(r["ours"]["successes"], r["ours"]["n"])[1] + 1e-9]
+    n_min = min(r["ours"]["n"] for r in rows)
+    n_max = max(r["ours"]["n"] for r in rows)
+    n_txt = f"{n_min}" if n_min == n_max else f"{n_min}-{n_max}"
+    parts.append(f"The paper's success rate lies inside our 95 % interval in {len(inside)} of "
+                 f"{len(rows)} cells of Table I ({n_txt} trials per condition).")
+    for group, label in (("peg", "Peg-in-hole by basis count"),
+                         ("original", "Strip, original"), ("offset", "Strip, 1 mm offset")):
+        g = [r for r in rows if r["group"] == group]
+        if len(g) < 2:
+            continue
+        name = (lambda r: f"{r['key']:,}") if group == "peg" else (lambda r: r["key"])
+        paper_order = _order([(name(r), r["paper"]) for r in g])
+        our_order = _order([(name(r), r["ours"]["success_rate"]) for r in g])
+        same, total = _concordance([r["paper"] for r in g],
+                                   [r["ours"]["success_rate"] for r in g])
+        verdict = ("the same rank order" if same == total else
+                   f"{same} of the paper's {total} strict pairwise orderings")
+        parts.append(f"{label}: the paper has {paper_order}, we have {our_order} ({verdict}).")
+    cells = {(r["group"], r["key"]): r for r in rows}
+    drops = {m: (cells[("original", m)]["ours"]["success_rate"]
+                 - cells[("offset", m)]["ours"]["success_rate"])
+             for m in _METHODS if ("original", m) in cells and ("offset", m) in cells}
+    if drops:
+        worse = [m for m, d in drops.items() if d > 0]
+        best_off = max((m for m in _METHODS if ("offset", m) in cells),
+                       key=lambda m: cells[("offset", m)]["ours"]["success_rate"])
+        parts.append(
+            "The 1 mm offset lowers our success for "
+            + (", ".join(worse) if worse else "no method")
+            + f" (paper: middle, high and SAC); with the offset {best_off} is our most "
+            f"successful method (paper: SAC).")
+    far = max(rows, key=lambda r: abs(r["ours"]["success_rate"] - r["paper"]))
+    key = f"{far['key']:,} basis" if far["group"] == "peg" else f"{far['key']}, {far['group']}"
+    parts.append(f"The largest difference is {key}: {_pct(far['ours']['success_rate'])} "
+                 f"against the paper's {_pct(far['paper'])}.")
+    return " ".join(parts)
+
+
+def _table(results: Mapping[str, Any]) -> str:
+    rows = table_rows(results)
+    peg = [r for r in rows if r["group"] == "peg"]
+    orig = [r for r in rows if r["group"] == "original"]
+    off = [r for r in rows if r["group"] == "offset"]
+    lines = [("| # BFs | paper | ours | stiffness (K^p, K^o) | paper | ours | paper, 1 mm shift "
+              "| ours, 1 mm shift |"), "|---:|---:|---|---|---:|---|---:|---|"]
+    for i in range(4):
+        left = (f"| {peg[i]['key']:,} | {_pct(peg[i]['paper'])} | {_ours(peg[i]['ours'])} "
+                if i < len(peg) else "| - | - | - ")
+        m = orig[i]["key"]
+        lines.append(left + f"| {m} {_STIFF[m]} | {_pct(orig[i]['paper'])} | "
+                     f"{_ours(orig[i]['ours'])} | {_pct(off[i]['paper'])} | "
+                     f"{_ours(off[i]['ours'])} |")
+    return "\n".join(lines)
+
+
+def _peg_sac_rows(results: Mapping[str, Any]) -> list[Mapping[str, Any]]:
+    """SAC's and its variants' rows on peg-in-hole (none unless ``sac_peg`` ran)."""
+    peg = results["sac"].get("peg") or {}
+    return list(peg.get("evaluations", [])) + list(peg.get("variant_rows", []))
+
+
+def _failures(results: Mapping[str, Any]) -> str:
+    return _failures_table(list(results["peg"]) + list(results["strip"])
+                           + list(results["sac"]["evaluations"]) + list(results["offset_sweep"])
+                           + _peg_sac_rows(results) + [results["auto_basis"]["result"]])
+
+
+def _failures_table(conds: Sequence[Mapping[str, Any]]) -> str:
+    """One line per condition (each once): its rate, failures, robot errors before and after
+    the task was done, and successes whose episode ended early."""
+    seen, lines = set(), [("| task | DMP basis | method | offset | trials | success | failures "
+                           "| robot errors before / after the task was done "
+                           "| successes that ended early |"),
+                          "|---|---:|---|---:|---:|---:|---|---:|---|"]
+    for r in conds:
+        key = (r["condition"], r["dmp_id"], r["policy_id"])
+        if key in seen:
+            continue
+        seen.add(key)
+        fails = "; ".join(f"{k}: {v}" for k, v in r["failures"].items()) or "none"
+        early = "; ".join(f"{k}: {v}" for k, v in r.get("successes_not_completed", {}).items())
+        lines.append(f"| {r['task']} | {r['n_basis']:,} | {r['method']} | "
+                     f"{1e3 * r['offset_y']:g} mm | {r['n']} | {_pct(r['success_rate'])} | "
+                     f"{fails} | {errors_split(r)} | {early or 'none'} |")
+    return "\n".join(lines)
+
+
+SPECTRA_CAPTION = ("Their spectra: what of the demonstration's tremor, vibration and contact "
+                   "transients each basis count passes on as F_d")
+LEARNING_CURVE_CAPTION = ("SAC learning curve: return per episode against training steps, "
+                          "and success")
+
+
+def errors_split(row: Mapping[str, Any]) -> str:
+    """``"before / after"``: a row's robot errors before and after the task was done (the
+    peg inserted, the strip seated and on it), ``"-"`` for a row stored without the split,
+    and how many of its errors were stored without ``task_done`` (earlier episodes)."""
+    if "errors_before_task" not in row:
+        return "-"
+    text = f"{row['errors_before_task']} / {row['errors_after_task']}"
+    unknown = row.get("errors_task_unknown", 0)
+    return f"{text} ({unknown} stored without task_done)" if unknown else text
+
+
+def _fig(results: Mapping[str, Any], name: str, caption: str) -> str:
+    path = results.get("figures", {}).get(name)
+    return f"![{caption}]({path})\n\n*{caption}*" if path else f"*({caption}: not drawn)*"
+
+
+def _method_table(rows: Sequence[Mapping[str, Any]], offsets: Sequence[float],
+                  fmt: Callable[[Mapping[str, Any]], str]) -> str:
+    """A Markdown table, a row per method (in order of appearance) and a column per offset,
+    each cell ``fmt(summary)`` or ``-``."""
+    cell = {(r["method"], r["offset_y"]): r for r in rows}
+    lines = ["| method | " + " | ".join(f"{1e3 * o:g} mm" for o in offsets) + " |",
+             "|---|" + "---:|" * len(offsets)]
+    for m in dict.fromkeys(r["method"] for r in rows):
+        lines.append(f"| {m} | " + " | ".join(
+            fmt(cell[(m, o)]) if (m, o) in cell else "-" for o in offsets) + " |")
+    return "\n".join(lines)
+
+
+def _sweep(results: Mapping[str, Any]) -> str:
+    rows = results["offset_sweep"]
+    return _method_table(rows, sorted({r["offset_y"] for r in rows}),
+                         lambda r: _pct(r["success_rate"]))
+
+
+def _validation(sac: Mapping[str, Any]) -> str:
+    """How the evaluated checkpoint was chosen: its validation counts beside every other's."""
+    rows = sac.get("validation") or []
+    if not rows:
+        return ", the last one: no validation trials"
+    every = ", ".join(f"{r['step']:,}: {r['successes']}/{r['n']}" for r in rows)
+    return (f", chosen on validation trials of seed {sac['validation_seed']}, the most "
+            f"successful, the latest of equals; per checkpoint step {every}")
+
+
+def _search_line(kind: str, search: Mapping[str, Any]) -> str:
+    best = search["cells"][search["best"]]
+    return (f"- {kind}: **{search['label']}**, {best['successes']}/{best['n']} validation trials "
+            f"(seed {search['validation_seed']}; {len(search['cells'])} candidates, the best "
+            f"{max(c['successes'] for c in search['cells'])}/{best['n']}, the worst "
+            f"{min(c['successes'] for c in search['cells'])}/{best['n']})")
+
+
+def _verdict(task: str, cell: Mapping[tuple[str, float], Mapping[str, Any]],
+             baselines: Sequence[str], offsets: Sequence[float]) -> str:
+    """One sentence: does SAC beat the best of ``baselines`` at each offset, and by how much
+    (the difference with its :func:`difference_interval`, "clearly" where that excludes 0; and
+    paired trial by trial, :func:`paired_trials` counted by :func:`paired_counts` with its
+    :func:`sign_test`, where the rows carry their trials' successes)."""
+    if not any(("SAC", o) in cell for o in offsets):
+        return (f"**{task}: no learned adaptation was run on this task**, so nothing is claimed "
+                "for it; the baselines stand alone.")
+    gaps = []  # (offset, SAC minus the best baseline, that baseline, the difference's interval)
+    for o in offsets:
+        if ("SAC", o) not in cell:
+            continue
+        sac = cell[("SAC", o)]
+        best = max((cell[(b, o)] for b in baselines if (b, o) in cell),
+                   key=lambda r: r["success_rate"], default=None)
+        if best is not None:
+            gaps.append((o, sac["success_rate"] - best["success_rate"], best,
+                         difference_interval(sac["successes"], sac["n"], best["successes"],
+                                             best["n"])))
+    wins = [g for g in gaps if g[1] > 0]
+    clear = [g for g in gaps if g[3][0] > 0]
+
+    def paired(o: float, best: Mapping[str, Any]) -> str:
+        sac, base = paired_trials(cell[("SAC", o)], best)
+        if not sac:
+            return ""
+        a_only, b_only, pairs = paired_counts(sac, base)
+        return (f" [paired trials: SAC alone succeeded in {a_only}, the baseline alone in "
+                f"{b_only}, of {pairs}; sign test p = {sign_test(a_only, b_only):.2g}]")
+
+    spread = ", ".join(
+        f"{1e3 * o:g} mm: {100 * d:+.0f} pts ({100 * lo:+.0f} to {100 * hi:+.0f}) vs "
+        f"{b['method']}{paired(o, b)}" for o, d, b, (lo, hi) in gaps)
+    verdict = ("beats the best baseline at every offset" if len(wins) == len(gaps) else
+               "beats the best baseline at no offset" if not wins else
+               "beats the best baseline at some offsets only")
+    seeds = max((len(cell[("SAC", o)].get("per_train_seed", ())) for o, *_ in gaps),
+                default=1)
+    caveat = (f"SAC pools {seeds} training seeds; their spread is in the table." if seeds > 1
+              else "SAC was trained once (one training seed), so its spread across training "
+                   "seeds is not measured.")
+    return (f"**{task}: learned adaptation {verdict}** ({len(wins)} of "
+            f"{len(gaps)} offsets, clearly at {len(clear)}; SAC minus the best constant or "
+            f"schedule, with its 95 % interval: {spread}). " + caveat)
+
+
+def _baselines(results: Mapping[str, Any]) -> str:
+    base = results.get("baselines") or {}
+    if not base:
+        return "*(not run: no validation trials)*"
+    parts = []
+    demos = results["settings"].get("baseline_demos")
+    where = ("every demonstration" if demos is None else
+             f"the first {demos} demonstration(s) only (SAC's and the paper's rows pool every "
+             "demonstration: a smoke comparison)")
+    for task, b in base.items():
+        rows = list(b["rows"])
+        rows += (list(results["offset_sweep"]) if task == "adhesive-strip"
+                 else _peg_sac_rows(results))
+        offsets = sorted({r["offset_y"] for r in b["rows"]})
+        cell = {(r["method"], r["offset_y"]): r for r in rows}
+        searched = [m for m in dict.fromkeys(r["method"] for r in b["rows"])
+                    if m.startswith(("best constant", "schedule"))]
+        parts.append(
+            f"#### {task} ({b['n_basis']:,} basis functions)\n\n"
+            "Chosen on validation trials of the first demonstration, then run on the test "
+            f"trials of {where}:\n\n"
+            + _search_line("best constant", b["searches"]["constant"]) + "\n"
+            + _search_line("best threshold schedule", b["searches"]["schedule"]) + "\n\n"
+            + _method_table(rows, offsets, _ours) + "\n\n"
+            + _verdict(task, cell, searched, offsets))
+    return "\n\n".join(parts)
+
+
+def _ablation(results: Mapping[str, Any]) -> str:
+    """What each training option buys: every variant's success minus the paper's SAC's, per task
+    and offset, with both rates."""
+    sac = results["sac"]
+    tasks = [("adhesive-strip", list(results["offset_sweep"]), sac.get("variants", []))]
+    if sac.get("peg"):
+        tasks.append(("peg-in-hole", _peg_sac_rows(results), sac["peg"].get("variants", [])))
+    parts = []
+    for task, rows, variants in tasks:
+        names = [v["method"] for v in variants]
+        if not names:
+            continue
+        cell = {(r["method"], r["offset_y"]): r for r in rows}
+        offsets = sorted({o for m, o in cell if m == "SAC"})
+
+        def fmt(r: Mapping[str, Any]) -> str:
+            base = cell.get(("SAC", r["offset_y"]))  # noqa: B023 (fmt is used in this iteration only)
+            if base is None:
+                return _pct(r["success_rate"])
+            d = 100 * (r["success_rate"] - base["success_rate"])
+            return f"{d:+.0f} pts ({_pct(r['success_rate'])} vs {_pct(base['success_rate'])})"
+
+        picked = [r for r in rows if r["method"] in names]
+        parts.append(f"#### {task}\n\nEach variant changes one thing from the paper's training "
+                     "(its settings are in the method's name); cell: its success minus the "
+                     "paper's SAC's on the same test trials, pooled over training seeds and "
+                     "demonstrations.\n\n" + _method_table(picked, offsets, fmt))
+    return "\n\n".join(parts) if parts else "*(not run: no training variants in this mode)*"
+
+
+def _auto(results: Mapping[str, Any]) -> str:
+    a = results["auto_basis"]
+    peg = {r["n_basis"]: r for r in results["peg"]}
+    lines = [("| basis | pos RMSE [mm] | F RMSE [N] | score | check, F_ext = 0 | "
+              "check, F_ext = demonstrated | success at (600, 13) |"),
+             "|---:|---:|---:|---:|---|---|---|"]
+    for g in a["grid"]:
+        n = g["n_basis"]
+        run = a["result"] if n == a["picked"] else peg.get(n)
+        checks = [g["checks"][k] for k in ("free space", "demonstrated F_ext")]
+        marks = ["pass" if c["ok"] else _short(c) for c in checks]
+        pick = " **(picked)**" if n == a["picked"] else ""
+        lines.append(f"| {n:,}{pick} | {1e3 * g['position_rmse']:.3g} | {g['force_rmse']:.3g} | "
+                     f"{g['score']:.3g} | {marks[0]} | {marks[1]} | "
+                     f"{_ours(run) if run else '-'} |")
+    how = ("the best-scoring count whose check passes under both assumptions" if a["any_passing"]
+           else "no count passes both checks, so the one with the fewest predicted violations")
+    return (f"Picked: **{a['picked']:,}** basis functions ({how}; FCI limits at "
+            f"{a['margin']:.0%}).\n\n" + "\n".join(lines))
+
+
+def _short(check: Mapping[str, Any]) -> str:
+    t, name, _, _ = check["violations"][0]
+    name = name.replace("cartesian_motion_generator_", "").replace("cartesian_", "")
+    return f"{name} at {t:.2f} s ({len(check['violations'])}x)"
+
+
+def _checks(results: Mapping[str, Any]) -> str:
+    lines = []
+    fc = results.get("figure_check")
+    if fc:
+        lines.append(f"- peg, {fc['n_basis']:,} basis at (600, 13): {fc['verdict']}")
+    for m, c in results.get("strip_checks", {}).items():
+        lines.append(f"- strip, {m}: {c['verdict']}")
+    return "\n".join(lines)
+
+
+def _settings(results: Mapping[str, Any]) -> str:
+    s = results["settings"]
+    beyond = [f"SAC's {len(s['sac_seeds'])} training seeds (the paper trained once)"
+              ] if len(s["sac_seeds"]) > 1 else []
+    beyond += ["SAC on peg-in-hole"] if s.get("sac_peg") else []
+    mode = ("**smoke run** (quick mode): smaller counts than the paper's (its 100 trials per "
+            "condition and 40,000 SAC steps); rates carry wide intervals" if s["quick"]
+            else "the paper's counts (one demonstration, 100 trials per condition) and nothing "
+            "beyond" + (", except " + " and ".join(beyond) if beyond else ", one SAC training")
+            if s.get("paper")
+            else "full mode: the paper's counts per demonstration and training seed, over "
+            "several of each")
+    sac = results["sac"]
+    t = results.get("timings", {})
+    cutoff = "off" if s["wrench_cutoff"] is None else f"{s['wrench_cutoff']:g} Hz"
+    peg_counts = ", ".join(f"{n:,}" for n in s["peg_basis"])
+    offsets = ", ".join(f"{1e3 * o:g}" for o in s["sweep_offsets"])
+    lines = [
+        f"- Mode: {mode}.",
+        (f"- Trials per condition: {s['trials']}; trial seed {s['seed']} for every evaluated "
+         "condition (trial i has the same fixture, friction, start error and sensor noise in "
+         "every condition)."),
+        (f"- Teacher seeds {', '.join(map(str, s['demo_seeds']))} (each row pools their trials; "
+         f"'demos' gives the range of the per-demonstration rates); DMPs: peg {peg_counts} basis "
+         f"functions, strip {s['strip_basis']:,}."),
+        (f"- SAC: {s['sac_steps']:,} environment steps per training seed, on the DMP of teacher "
+         f"seed {sac.get('train_demo_seed', s['demo_seeds'][0])}; each seed trains on trials of "
+         "its own seed (held out from evaluation) and is evaluated deterministically on every "
+         "demonstration's DMP. " + " ".join(
+             f"Seed {run['train_seed']}: {run['episodes']} training episodes, run "
+             f"{run['run_id']}, checkpoint {run['checkpoint_id']} (step {run['steps']:,}"
+             f"{_validation(run)})." for run in sac.get("runs", [sac]))),
+        f"- Offset sweep: {offsets} mm along base +y.",
+        f"- Wrench low-pass before the admittance controller: {cutoff}.",
+        f"- Worker processes: {results.get('workers', 1)}.",
+    ]
+    if t and not results.get("cpu"):  # a run from before CPU-seconds were kept
+        lines.append("- Wall time: " + ", ".join(f"{k} {v:.0f} s" for k, v in t.items()) + ".")
+    return "\n".join(lines)
+
+
+def _timings(results: Mapping[str, Any]) -> str:
+    """Per stage: wall seconds of this run, CPU-seconds spent (this process and the workers'
+    jobs), how much of it ran as executor jobs (the part more cores share) and the predicted wall
+    time on a few core counts (:meth:`contact_skills.runtime.executor.CpuUse.predict`)."""
+    cpu, wall = results.get("cpu") or {}, results.get("timings", {})
+    if not cpu:
+        return "*Not measured.*"
+    cores = list(next(iter(cpu.values()))["predicted"])
+    lines = ["| stage | wall s | CPU s | in jobs | jobs | reused CPU s | reused jobs | "
+             + " | ".join(f"on {n} core{'s' * (n != '1')}" for n in cores) + " |",
+             "| --- " * (7 + len(cores)) + "|"]
+    unknown = 0
+    for name, c in cpu.items():
+        if name != "total":
+            unknown += c.get("unknown_jobs", 0)
+        lines.append(f"| {name} | {wall.get(name, float('nan')):.0f} | {c['cpu_seconds']:.0f} | "
+                     f"{c['job_seconds']:.0f} | {c['jobs']} | {c.get('reused_seconds', 0):.0f} | "
+                     f"{_reused_jobs(c)} | "
+                     + " | ".join(f"{c['predicted'][n]:.0f}" for n in cores) + " |")
+    gap = ("" if not unknown else
+           f" {unknown} reused trials or trainings were stored before their CPU-seconds were "
+           "kept: the predictions leave them out and are short by their cost.")
+    return ("Wall seconds of this run with its executor "
+            f"({results.get('workers', 1)} worker(s)), the CPU-seconds each stage spent (this "
+            "process and the jobs' own CPU time in the workers), the part spent in executor jobs "
+            "(trials, demonstrations: what more cores share), the CPU-seconds stored with the "
+            "trials this run took from the store instead of running them (an earlier "
+            "invocation ran them), and the wall seconds predicted for the stage from scratch on "
+            "N cores: the rest serial, the jobs run now and the reused ones shared out evenly "
+            "but no sooner than the longest (workers' start-up and waits between dependent "
+            "batches are left out, so these are lower estimates). The SAC training runs in a "
+            "process of its own beside the stages from the DMPs to the SAC stage: serial on any "
+            "number of cores; the total counts it as one more job. A training taken from the "
+            "store or resumed counts the CPU-seconds stored with its run as reused." + gap
+            + "\n\n" + "\n".join(lines))
+
+
+def _reused_jobs(c: Mapping[str, Any]) -> str:
+    """A time-table cell: the reused jobs, with how many of them had no stored CPU-seconds."""
+    n, unknown = c.get("reused_jobs", 0), c.get("unknown_jobs", 0)
+    return f"{n} ({unknown} without)" if unknown else str(n)
+
+
+def _masses(results: Mapping[str, Any]) -> str:
+    masses = results.get("apparent_mass")
+    if not masses:
+        return "*Not computed.*"
+    lines = ["| task | model | x [kg] | y [kg] | z [kg] |", "|---|---|---:|---:|---:|"]
+    for task, by in masses.items():
+        for which, m in by.items():
+            lines.append(f"| {task} | {which} | {m['x']:.2f} | {m['y']:.2f} | {m['z']:.2f} |")
+    return ("The mass a first contact at the TCP meets, at each task's start pose "
+            "(1 / (u^T J M^-1 J^T u)). The simulated arm is rigid, so its impacts meet the mass "
+            "with the rotors' reflected inertia; a real Panda's harmonic drives let the links "
+            "move before the rotors follow, which at impact time scales leaves the links' mass. "
+            "The ratio of the two rows bounds how much the rigid model overstates an impact's "
+            "momentum along each axis; joint elasticity is not modelled.\n\n" + "\n".join(lines))
+
+
+def knob_value(v: Any) -> str:
+    """A knob's value as the tables and figures print it: ``off`` for ``None``, floats short."""
+    if v is None:
+        return "off"
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def _claims(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[Any, bool]]:
+    """For each knob value: whether the paper's first two claims hold in the sensitivity cells.
+
+    - ``"basis"``: more basis functions lower the peg's success (the rate at the fewest basis
+      functions is above the rate at the most, and it never rises with the count);
+    - ``"low fails"``: low stiffness fails the strip (at most 10 % and below high's rate).
+    """
+    out: dict[str, dict[Any, bool]] = {"basis": {}, "low fails": {}}
+    by: dict[tuple[str, Any], dict[str, float]] = {}
+    order: dict[tuple[str, Any], None] = {}
+    for r in rows:
+        key = (r["knob"], knob_value(r["value"]))
+        order[key] = None
+        by.setdefault(key, {})[r["label"]] = r["success_rate"]
+    for key in order:
+        cells = by[key]
+        peg = [v for k, v in sorted(((k, v) for k, v in cells.items() if "basis" in k),
+                                    key=lambda kv: int(kv[0].split()[0].replace(",", "")))]
+        if len(peg) >= 2:
+            out["basis"][key] = peg[0] > peg[-1] and all(a >= b for a, b in pairwise(peg))
+        if "low" in cells and "high" in cells:
+            out["low fails"][key] = cells["low"] <= 0.1 and cells["low"] < cells["high"]
+    return out
+
+
+def _sensitivity(results: Mapping[str, Any]) -> str:
+    rows = results.get("sensitivity") or []
+    if not rows:
+        return "*Not run (sensitivity_trials = 0).*"
+    knobs = {k["key"]: k for k in results.get("knobs", [])}
+    labels = list(dict.fromkeys(r["label"] for r in rows))
+    lines = ["| knob | value | " + " | ".join(labels) + " |",
+             "|---|---|" + "---:|" * len(labels)]
+    cells = {(r["knob"], knob_value(r["value"]), r["label"]): r for r in rows}
+    for key in dict.fromkeys(r["knob"] for r in rows):
+        for v in dict.fromkeys(knob_value(r["value"]) for r in rows if r["knob"] == key):
+            chosen = v == knob_value(knobs.get(key, {}).get("chosen"))
+            vals = [_pct(cells[(key, v, m)]["success_rate"]) if (key, v, m) in cells else "-"
+                    for m in labels]
+            lines.append(f"| {key} | {v}{' (chosen)' if chosen else ''} | " + " | ".join(vals)
+                         + " |")
+    n = rows[0]["n"]
+    claims = _claims(rows)
+    text = [f"{n} trials per cell, first demonstration, every other knob at its chosen value.",
+            "", "\n".join(lines), ""]
+    words = {"basis": "More basis functions lower the peg's success (Table I, left)",
+             "low fails": "Low stiffness fails the strip (Table I, middle)"}
+    for claim, held in claims.items():
+        if not held:
+            continue
+        yes = [f"{k}={v}" for (k, v), h in held.items() if h]
+        no = [f"{k}={v}" for (k, v), h in held.items() if not h]
+        text.append(f"- {words[claim]}: holds in {len(yes)} of {len(held)} settings"
+                    + (f"; not at {', '.join(no)}" if no else "") + ".")
+    text.append("- SAC is the most robust to the 1 mm offset (Table I, right): not swept here "
+                "(a policy is trained for one setting); see the table and the offset sweep.")
+    for key, k in knobs.items():
+        text.append(f"- `{key}`: {k['label']}; chosen {knob_value(k['chosen'])} ({k['source']}).")
+    return "\n".join(text)
+
+
+def _cell_failures(rows: Sequence[Mapping[str, Any]]) -> str:
+    """The sensitivity cells that lost a trial: knob and value, method, rate, failures and the
+    robot errors before / after the task was done."""
+    header = ("| knob | value | method | trials | success | failures | robot errors before / "
+              "after the task was done |")
+    lines = [header, "|---|---|---|---:|---:|---|---:|"]
+    for r in rows:
+        if r["successes"] < r["n"]:
+            fails = "; ".join(f"{k}: {v}" for k, v in r["failures"].items())
+            lines.append(f"| {r['knob']} | {knob_value(r['value'])} | {r['label']} | {r['n']} | "
+                         f"{_pct(r['success_rate'])} | {fails} | {errors_split(r)} |")
+    return "\n".join(lines) if len(lines) > 2 else "*None.*"
+
+
+def _difference(a: Mapping[str, Any], b: Mapping[str, Any]) -> str:
+    """``a``'s rate minus ``b``'s in points, with Newcombe's 95 % interval and a verdict that
+    names a difference only when the interval excludes zero."""
+    lo, hi = difference_interval(a["successes"], a["n"], b["successes"], b["n"])
+    d = a["success_rate"] - b["success_rate"]
+    verdict = "higher" if lo > 0 else "lower" if hi < 0 else "level (the interval holds zero)"
+    return f"{100 * d:+.0f} pts ({100 * lo:+.0f} to {100 * hi:+.0f}): {verdict}"
+
+
+def _fidelity_claims(results: Mapping[str, Any]) -> str:
+    """The paper's claims that fixed-stiffness rows can test, each as a difference of rates."""
+    strip = {(r["method"], r["offset_y"]): r for r in results["strip"]}
+    peg = {r["n_basis"]: r for r in results["peg"]}
+    lines = []
+    if peg:
+        few, many = peg[min(peg)], peg[max(peg)]
+        lines.append(f"- More basis functions, more errors: {max(peg):,} basis functions against "
+                     f"{min(peg):,}: {_difference(many, few)}.")
+    for off in (0.0, 0.001):
+        for a, b in (("middle", "low"), ("high", "middle")):
+            if (a, off) in strip and (b, off) in strip:
+                lines.append(f"- Success rises with stiffness, {1e3 * off:g} mm: {a} against {b}: "
+                             f"{_difference(strip[(a, off)], strip[(b, off)])}.")
+    for m in ("low", "middle", "high"):
+        if (m, 0.0) in strip and (m, 0.001) in strip:
+            lines.append(f"- The 1 mm offset lowers success, {m}: 1 mm against 0 mm: "
+                         f"{_difference(strip[(m, 0.001)], strip[(m, 0.0)])}.")
+    note = ("Newcombe's interval treats the two rows as independent; they run the same trials, "
+            "so it is conservative.")
+    return "\n".join([*lines, "", note])
+
+
+def write_fidelity_report(results: Mapping[str, Any], out_dir: str | Path) -> Path:
+    """Write ``out_dir/report.md`` from a :func:`contact_skills.experiments.studies.task_fidelity`
+    results dictionary: Table I's fixed-stiffness rows against the paper's, each row's failures and
+    robot errors before and after the task was done, the sensitivity cells and the figures."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    view = {**results, "sac": {"evaluations": []}}
+    n, demos = results["settings"]["trials"], results["settings"]["demo_seeds"]
+    text = f"""# Task fidelity: Table I's fixed-stiffness rows and the task knobs
+
+Regenerate: `contact-skills study task-fidelity --trials {n} --demos {",".join(map(str, demos))}`
+(its own store, `study.db` in the output folder, unless `--db` names another).
+
+{provenance_line(results.get("provenance"))}
+
+{n} test trials (seed {results["settings"]["seed"]}) on each of {len(demos)} demonstrations
+(teacher seeds {", ".join(map(str, demos))}) per row: success rate (successes/trials; 95 % Wilson
+interval; the spread of the per-demonstration rates). SAC is not part of this study.
+
+{_table(view)}
+
+## The paper's claims in these rows
+
+{_fidelity_claims(results)}
+
+## Failures per condition
+
+A trial that ends in a robot error fails (`error_is_failure`); the errors are split by whether
+the task was already done when the robot stopped (the peg inserted; the strip seated, on it).
+
+{_failures_table(list(results["peg"]) + list(results["strip"]))}
+
+## Sensitivity of the task knobs
+
+{_sensitivity(results)}
+
+{_fig(results, "sensitivity", "Success per knob value and method (first demonstration)")}
+
+Every cell with a failure, and its robot errors before and after the task was done:
+
+{_cell_failures(results["sensitivity"])}
+
+## The demonstration's force content (paper Fig. 5)
+
+{_fig(results, "peg_forces", "Force in x and z: demonstration and DMP force references")}
+
+{_fig(results, "peg_force_spectra", SPECTRA_CAPTION)}
+
+## Wall time per stage
+
+{chr(10).join(f"- {k}: {v / 60:.1f} min" for k, v in results["timings"].items())}
+"""
+    path = out / "report.md"
+    path.write_text(text)
+    return path
+
+
+def write_report(results: Mapping[str, Any], out_dir: str | Path) -> Path:
+    """Write ``out_dir/report.md`` from a :func:`~contact_skills.experiments.pipeline.reproduce`
+    results dictionary; figure paths in ``results["figures"]`` are relative to ``out_dir``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    quick = results["settings"]["quick"]
+    title = "# Reproduction of Table I" + (" (smoke run: quick mode, smaller counts)"
+                                           if quick else "")
+    text = f"""{title}
+
+{provenance_line(results.get("provenance"))}
+
+Chang, Haninger et al., *Impedance Adaptation by Reinforcement Learning with Contact Dynamic
+Movement Primitives*, on the simulated Panda. Ours: success rate (successes/trials; 95 % Wilson
+interval).
+
+{_table(results)}
+
+{summary_paragraph(results)}
+
+## Failures per condition
+
+{_failures(results)}
+
+## Figures
+
+### DMPs of the peg-in-hole demonstration (paper Figs. 4, 5)
+
+{_fig(results, "peg_paths", "TCP paths of the raw demonstration and its DMPs")}
+
+{_fig(results, "peg_forces", "Force in x and z: demonstration and DMP force references")}
+
+{_fig(results, "peg_force_spectra", SPECTRA_CAPTION)}
+
+### SAC on the adhesive strip (paper Figs. 6, 7)
+
+{_fig(results, "learning_curve", LEARNING_CURVE_CAPTION)}
+
+{_fig(results, "sac_kpy", "K^p_y over time, original and 1 mm offset")}
+
+{_fig(results, "sac_force_error", "F_ext - F_d in y, original and 1 mm offset")}
+
+{_fig(results, "sac_kp_xyz", "K^p in x, y and z, original")}
+
+## Beyond the paper
+
+### Offset sweep
+
+{_sweep(results)}
+
+{_fig(results, "offset_sweep", "Success against the base-frame offset, per method")}
+
+### SAC against strong baselines
+
+{_baselines(results)}
+
+### Ablation: what each training option buys
+
+{_ablation(results)}
+
+### Sensitivity to the declared modelling choices
+
+{_sensitivity(results)}
+
+{_fig(results, "sensitivity", "Success per method against each knob's value")}
+
+### Impacts: the apparent mass at the TCP
+
+{_masses(results)}
+
+### Automatic basis count (the paper's future work)
+
+{_auto(results)}
+
+{_fig(results, "auto_basis", "Reproduction error and pre-flight verdict against the basis count")}
+
+### Pre-flight checks
+
+{_checks(results)}
+
+{_fig(results, "check", "Pre-flight check: commanded motion as a fraction of the FCI limits")}
+
+## Settings
+
+{_settings(results)}
+
+## Where the time went
+
+{_timings(results)}
+"""
+    path = out / "report.md"
+    path.write_text(text)
+    return path
