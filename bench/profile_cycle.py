@@ -51,6 +51,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import control_loop as CL  # the bench's scenes, press and stand-in robot
 
 from contact_skills.runtime import execution as EX
+from contact_skills.sim import arm_kernels as AK
 from contact_skills.sim import mujoco_panda as MP
 
 PARTS = ("execution kernel", "command path", "IK + joint impedance", "FCI checks",
@@ -99,7 +100,7 @@ def profiled_run(robot: MP.SimulatedPanda, ex: EX.Execution, n: int, ctrl_log: n
     limiter, wrench_filter = ex.limiter.buffer, ex.wrench_filter.state
     p_c, q_c = v[EX._V_PC:EX._V_QC], v[EX._V_QC:EX._V_ZETA]
     state = robot.read_state()
-    cycle, pre, step1, substeps = EX._cycle, MP._pre, mujoco.mj_step1, robot._substeps
+    cycle, pre, step1, substeps = EX._cycle, AK.joint_impedance, mujoco.mj_step1, robot._substeps
     clock = time.perf_counter
     ncon = nefc = niter = 0
     k = ex.k

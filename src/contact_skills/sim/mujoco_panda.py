@@ -43,32 +43,81 @@ What the real robot does with a ``CartesianPose`` command, and what this class d
   latency, the wrench in ``read_state()`` after cycle ``k`` is the force MuJoCo computed in the
   last physics step of cycle ``k``, from the state at that step's start.
 
-Timing: ``command()`` = libfranka's command path (one numba call), IK + torque (one numba call),
-the limit check (Python, optional), ``mj_step2`` (finishes the step begun at the end of the
-previous cycle), ``mj_step`` for the other sub-steps, ``mj_step1`` (positions and velocities of
-the new state), measurement (one numba call). MuJoCo's sensors run in the last sub-step only, the
-one whose F/T reading is measured (``_substeps``). No Python objects are allocated per cycle;
-:meth:`read_state` returns the same :class:`RobotState` updated in place.
+Timing: ``command()`` = libfranka's command path (one numba call), IK + torque (one numba call,
+:func:`~contact_skills.sim.arm_kernels.joint_impedance`), the limit check (Python, optional),
+``mj_step2`` (finishes the step begun at the end of the previous cycle), ``mj_step`` for the
+other sub-steps, ``mj_step1`` (positions and velocities of the new state), measurement (one
+numba call, :func:`~contact_skills.sim.arm_kernels.measure`). MuJoCo's sensors run in the last
+sub-step only, the one whose F/T reading is measured (``_substeps``). No Python objects are
+allocated per cycle; :meth:`read_state` returns the same :class:`RobotState` updated in place.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 
 import mujoco
-import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from contact_skills.core.kernels import mat_to_quat as _mat_to_quat
-from contact_skills.robot._layout import Layout
+from contact_skills.core.kernels import mat_to_quat
 from contact_skills.robot.command_path import CommandPath
 from contact_skills.robot.interface import DT, Robot, RobotState
 from contact_skills.robot.lowpass_filter import K_DEFAULT_CUTOFF_FREQUENCY
 from contact_skills.robot.models import FrankaLimits, robot_model
 from contact_skills.sim import panda
-from contact_skills.sim.ft_sensor import Axia80, deliver, saturate, shift_zero
+from contact_skills.sim.arm_kernels import (
+    B_N,
+    C_CP,
+    C_CR,
+    C_CS,
+    C_DT,
+    C_DTS,
+    C_G,
+    C_GD,
+    C_KD,
+    C_KINV,
+    C_KNULL,
+    C_KP,
+    C_LAM2,
+    C_MT,
+    C_N,
+    C_NIT,
+    C_QMAX,
+    C_QMIN,
+    C_QREST,
+    C_RST,
+    C_TAU,
+    C_TP,
+    C_TR,
+    S_JP,
+    S_JV,
+    S_N,
+    S_P,
+    S_PC,
+    S_Q,
+    S_QC,
+    S_QD,
+    S_TW,
+    S_W,
+    W_DDDQD,
+    W_DDQD,
+    W_DQD,
+    W_FTOFF,
+    W_HOLD,
+    W_QIK,
+    W_QPREV,
+    W_RAW,
+    W_TAU,
+    X_P,
+    X_Q,
+    X_R,
+    ik_step,
+    joint_impedance,
+    measure,
+    tcp_fk,
+)
+from contact_skills.sim.ft_sensor import Axia80, shift_zero
 
 __all__ = ["DEFAULT_KP", "LimitChecker", "SimulatedPanda"]
 
@@ -80,339 +129,6 @@ _NO_SENSORS = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 _ONE_DOF_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 
 LimitChecker = Callable[[np.ndarray, np.ndarray, np.ndarray], "str | None"]
-
-jit = numba.njit(cache=True, fastmath=False, nogil=True)
-
-# ---- one float64 buffer per robot: state (views become the RobotState arrays), work, scratch ----
-_buf = Layout()
-_S_P = _buf.slot(3)  # measured TCP position
-_S_Q = _buf.slot(4)  # measured TCP quaternion
-_S_W = _buf.slot(6)  # F/T wrench
-_S_JP = _buf.slot(7)  # joint positions
-_S_JV = _buf.slot(7)  # joint velocities
-_S_QD = _buf.slot(7)  # joint targets
-_S_PC = _buf.slot(3)  # commanded TCP position
-_S_QC = _buf.slot(4)  # commanded TCP quaternion
-_S_TW = _buf.slot(6)  # measured TCP twist
-_S_N = _buf.size
-_W_QIK = _buf.slot(7)  # IK solution = joint target q_d
-_W_DQD = _buf.slot(7)  # target velocity
-_W_DDQD = _buf.slot(7)  # target acceleration
-_W_DDDQD = _buf.slot(7)  # target jerk
-_W_QPREV = _buf.slot(7)  # previous target
-_W_TAU = _buf.slot(7)  # commanded torque
-_W_FTOFF = _buf.slot(6)  # F/T zero offset in the TCP frame
-_W_RAW = _buf.slot(6)  # compensated wrench in the TCP frame, before the sensor signal path
-_W_X = _buf.slot(6)  # _W_RAW minus the zero offset: the sensor's input
-_W_HOLD = _buf.slot(7)  # hold target
-_X_JAC = _buf.slot(42)  # scratch: Jacobian 6x7
-_X_Z = _buf.slot(21)  # joint axes 7x3
-_X_O = _buf.slot(21)  # joint origins 7x3
-_X_P = _buf.slot(3)  # FK position
-_X_R = _buf.slot(9)  # FK rotation 3x3
-_X_B = _buf.slot(48)  # right-hand sides 6x8
-_X_L = _buf.slot(36)  # Cholesky factor 6x6
-_X_V = _buf.slot(7)  # null-space vector
-_X_Q = _buf.slot(4)  # quaternion scratch
-_X_E = _buf.slot(12)  # misc
-_B_N = _buf.size
-# ---- constants of one robot ----------------------------------------------------------------------
-_const = Layout()
-_C_CP = _const.slot(21)  # chain positions 7x3
-_C_CR = _const.slot(63)  # chain rotations 7x3x3
-_C_TP = _const.slot(3)  # TCP position in link 7
-_C_TR = _const.slot(9)  # TCP rotation in link 7 (3x3)
-_C_KP = _const.slot(7)  # joint stiffness
-_C_KD = _const.slot(7)  # joint damping
-_C_TAU = _const.slot(7)  # torque limits
-_C_QREST = _const.slot(7)  # null-space posture
-_C_QMIN = _const.slot(7)  # joint position limits
-_C_QMAX = _const.slot(7)
-_C_RST = _const.slot(9)  # rotation of the TCP frame in the sensor frame (3x3)
-_C_DTS = _const.slot(3)  # sensor origin minus TCP, sensor frame
-_C_CS = _const.slot(3)  # tool centre of mass relative to the sensor origin, sensor frame
-_C_MT = _const.slot(1)  # tool mass
-_C_G = _const.slot(3)  # gravity in the base frame
-_C_DT = _const.slot(1)  # control period
-_C_LAM2 = _const.slot(1)  # IK damping squared
-_C_KNULL = _const.slot(1)  # null-space gain
-_C_NIT = _const.slot(1)  # IK iterations per cycle
-_C_GD = _const.slot(7)  # joint damping in hand-guiding mode
-_C_KINV = _const.slot(7)  # 1 / joint spring stiffness (0: rigid joints)
-_C_N = _const.size
-
-
-# ================================ compiled kernels ================================================
-# Scalar loops over preallocated buffers: no BLAS calls and no heap allocation per cycle (at these
-# sizes a BLAS call or a small-array allocation costs more than the arithmetic).
-@jit
-def _fk(q, c, b):
-    """TCP pose in the base frame (``b[_X_P]``, row-major ``b[_X_R]``) and its 6x7 geometric
-    Jacobian (``b[_X_JAC]``, rows v then w) at joint angles ``q``.
-
-    Link ``i`` sits at ``(chain_pos[i], chain_rot[i])`` in link ``i-1`` and turns about its z.
-    """
-    # running transform (p, r), r row-major in locals
-    px = py = pz = 0.0
-    a00, a01, a02, a10, a11, a12, a20, a21, a22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
-    for i in range(7):
-        cp = _C_CP + 3 * i
-        x, y, z = c[cp], c[cp + 1], c[cp + 2]
-        px += a00 * x + a01 * y + a02 * z
-        py += a10 * x + a11 * y + a12 * z
-        pz += a20 * x + a21 * y + a22 * z
-        k = _C_CR + 9 * i
-        b00 = a00 * c[k] + a01 * c[k + 3] + a02 * c[k + 6]
-        b01 = a00 * c[k + 1] + a01 * c[k + 4] + a02 * c[k + 7]
-        b02 = a00 * c[k + 2] + a01 * c[k + 5] + a02 * c[k + 8]
-        b10 = a10 * c[k] + a11 * c[k + 3] + a12 * c[k + 6]
-        b11 = a10 * c[k + 1] + a11 * c[k + 4] + a12 * c[k + 7]
-        b12 = a10 * c[k + 2] + a11 * c[k + 5] + a12 * c[k + 8]
-        b20 = a20 * c[k] + a21 * c[k + 3] + a22 * c[k + 6]
-        b21 = a20 * c[k + 1] + a21 * c[k + 4] + a22 * c[k + 7]
-        b22 = a20 * c[k + 2] + a21 * c[k + 5] + a22 * c[k + 8]
-        co, si = math.cos(q[i]), math.sin(q[i])
-        # r = r @ RotZ(q): columns 0, 1 rotate, column 2 stays
-        a00, a01, a02 = co * b00 + si * b01, -si * b00 + co * b01, b02
-        a10, a11, a12 = co * b10 + si * b11, -si * b10 + co * b11, b12
-        a20, a21, a22 = co * b20 + si * b21, -si * b20 + co * b21, b22
-        zi = _X_Z + 3 * i
-        b[zi], b[zi + 1], b[zi + 2] = a02, a12, a22
-        oi = _X_O + 3 * i
-        b[oi], b[oi + 1], b[oi + 2] = px, py, pz
-    x, y, z = c[_C_TP], c[_C_TP + 1], c[_C_TP + 2]
-    tx = px + a00 * x + a01 * y + a02 * z
-    ty = py + a10 * x + a11 * y + a12 * z
-    tz = pz + a20 * x + a21 * y + a22 * z
-    b[_X_P], b[_X_P + 1], b[_X_P + 2] = tx, ty, tz
-    k = _C_TR
-    for row in range(3):
-        if row == 0:
-            e0, e1, e2 = a00, a01, a02
-        elif row == 1:
-            e0, e1, e2 = a10, a11, a12
-        else:
-            e0, e1, e2 = a20, a21, a22
-        for col in range(3):
-            b[_X_R + 3 * row + col] = e0 * c[k + col] + e1 * c[k + 3 + col] + e2 * c[k + 6 + col]
-    for i in range(7):
-        zi = _X_Z + 3 * i
-        oi = _X_O + 3 * i
-        zx, zy, zz = b[zi], b[zi + 1], b[zi + 2]
-        dx, dy, dz = tx - b[oi], ty - b[oi + 1], tz - b[oi + 2]
-        b[_X_JAC + i] = zy * dz - zz * dy
-        b[_X_JAC + 7 + i] = zz * dx - zx * dz
-        b[_X_JAC + 14 + i] = zx * dy - zy * dx
-        b[_X_JAC + 21 + i] = zx
-        b[_X_JAC + 28 + i] = zy
-        b[_X_JAC + 35 + i] = zz
-
-
-@jit
-def _dls_solve(b, lam2):
-    """Overwrite the right-hand sides ``b[_X_B]`` (6x8: ``e`` and ``J``) with ``A^-1`` times them,
-    ``A = J J^T + lam2 I`` from ``b[_X_JAC]``, by its Cholesky factor ``b[_X_L]``."""
-    B = _X_B
-    for i in range(6):
-        for j in range(i + 1):
-            acc = 0.0
-            for k in range(7):
-                acc += b[_X_JAC + 7 * i + k] * b[_X_JAC + 7 * j + k]
-            if i == j:
-                acc += lam2
-            for k in range(j):
-                acc -= b[_X_L + 6 * i + k] * b[_X_L + 6 * j + k]
-            if i == j:
-                b[_X_L + 6 * i + i] = math.sqrt(acc)
-            else:
-                b[_X_L + 6 * i + j] = acc / b[_X_L + 6 * j + j]
-    for col in range(8):
-        for i in range(6):
-            acc = b[B + 8 * i + col]
-            for k in range(i):
-                acc -= b[_X_L + 6 * i + k] * b[B + 8 * k + col]
-            b[B + 8 * i + col] = acc / b[_X_L + 6 * i + i]
-        for i in range(5, -1, -1):
-            acc = b[B + 8 * i + col]
-            for k in range(i + 1, 6):
-                acc -= b[_X_L + 6 * k + i] * b[B + 8 * k + col]
-            b[B + 8 * i + col] = acc / b[_X_L + 6 * i + i]
-
-
-@jit
-def _ik_step(b, c, qd):
-    """One damped-least-squares Newton step of the TCP pose toward the command, in place on ``qd``
-    (a view of ``b[_W_QIK:]``).
-
-    ``dq = J^T A^-1 e + (I - J^T A^-1 J) k_null (q_rest - q)``, ``A = J J^T + lam2 I``; ``e`` is
-    the position error and the rotation vector of ``q_c conj(q)``. Clamped to the joint range.
-    Returns ``|e|``.
-    """
-    _fk(qd, c, b)
-    _mat_to_quat(b, _X_R, _X_Q)
-    # dq = q_c * conj(q)
-    cw, cx, cy, cz = b[_S_QC], b[_S_QC + 1], b[_S_QC + 2], b[_S_QC + 3]
-    w, x, y, z = b[_X_Q], -b[_X_Q + 1], -b[_X_Q + 2], -b[_X_Q + 3]
-    dw = cw * w - cx * x - cy * y - cz * z
-    dx = cw * x + w * cx + cy * z - cz * y
-    dy = cw * y + w * cy + cz * x - cx * z
-    dz = cw * z + w * cz + cx * y - cy * x
-    if dw < 0.0:
-        dw, dx, dy, dz = -dw, -dx, -dy, -dz
-    n = math.sqrt(dx * dx + dy * dy + dz * dz)
-    s = 2.0 * math.atan2(n, dw) / n if n > 1e-12 else 2.0
-    # right-hand sides: column 0 = e, columns 1..7 = J
-    B = _X_B
-    b[B + 0] = b[_S_PC] - b[_X_P]
-    b[B + 8] = b[_S_PC + 1] - b[_X_P + 1]
-    b[B + 16] = b[_S_PC + 2] - b[_X_P + 2]
-    b[B + 24] = s * dx
-    b[B + 32] = s * dy
-    b[B + 40] = s * dz
-    err = 0.0
-    for i in range(6):
-        err += b[B + 8 * i] ** 2
-        for j in range(7):
-            b[B + 8 * i + 1 + j] = b[_X_JAC + 7 * i + j]
-    _dls_solve(b, c[_C_LAM2])
-    # null-space vector v and (A^-1 J) v
-    knull = c[_C_KNULL]
-    for i in range(7):
-        b[_X_V + i] = knull * (c[_C_QREST + i] - qd[i])
-    for i in range(6):
-        acc = 0.0
-        for j in range(7):
-            acc += b[B + 8 * i + 1 + j] * b[_X_V + j]
-        b[_X_E + i] = acc
-    for j in range(7):
-        acc = b[_X_V + j]
-        for i in range(6):
-            acc += b[_X_JAC + 7 * i + j] * (b[B + 8 * i] - b[_X_E + i])
-        qi = qd[j] + acc
-        if qi < c[_C_QMIN + j]:
-            qi = c[_C_QMIN + j]
-        elif qi > c[_C_QMAX + j]:
-            qi = c[_C_QMAX + j]
-        qd[j] = qi
-    return math.sqrt(err)
-
-
-@jit
-def _pre(b, c, qpos, qvel, mpos, mvel, bias, ctrl, mode):
-    """IK and joint impedance for one cycle; writes ``ctrl``. mode 0: track the command in
-    ``b[_S_PC:_S_TW]``, 1: hold ``b[_W_HOLD]``, 2: keep the targets (torque only), 3: hand
-    guiding (gravity and Coriolis compensation and a light joint damping only; the targets follow
-    the measured joints so that tracking resumes without a jump).
-
-    The impedance acts on the actuated coordinates ``mpos``/``mvel``: the link joints themselves
-    (rigid joints, ``c[_C_KINV] = 0``), or the rotors of elastic joints, whose target is offset by
-    the spring deflection that carries the gravity and Coriolis load, ``theta_d = q_d + K^-1 g``
-    (the class docstring)."""
-    dt = c[_C_DT]
-    qd = b[_W_QIK : _W_QIK + 7]
-    if mode == 0:
-        for _ in range(int(c[_C_NIT])):
-            _ik_step(b, c, qd)
-        for i in range(7):
-            v = (qd[i] - b[_W_QPREV + i]) / dt
-            a = (v - b[_W_DQD + i]) / dt
-            b[_W_DDDQD + i] = (a - b[_W_DDQD + i]) / dt
-            b[_W_DDQD + i] = a
-            b[_W_DQD + i] = v
-            b[_W_QPREV + i] = qd[i]
-    elif mode == 1:
-        for i in range(7):
-            qd[i] = b[_W_HOLD + i]
-            b[_W_DQD + i] = 0.0
-            b[_W_DDQD + i] = 0.0
-            b[_W_DDDQD + i] = 0.0
-            b[_W_QPREV + i] = qd[i]
-    elif mode == 3:
-        for i in range(7):
-            qd[i] = qpos[i]
-            b[_W_DQD + i] = qvel[i]
-            b[_W_DDQD + i] = 0.0
-            b[_W_DDDQD + i] = 0.0
-            b[_W_QPREV + i] = qpos[i]
-            b[_W_HOLD + i] = qpos[i]
-    for i in range(7):
-        kp = c[_C_KP + i]
-        kd = c[_C_KD + i]
-        tmax = c[_C_TAU + i]
-        if mode == 3:
-            tau = bias[i] - c[_C_GD + i] * mvel[i]
-        else:
-            target = qd[i] + bias[i] * c[_C_KINV + i]
-            tau = kp * (target - mpos[i]) + kd * (b[_W_DQD + i] - mvel[i]) + bias[i]
-        if tau > tmax:
-            tau = tmax
-        elif tau < -tmax:
-            tau = -tmax
-        b[_W_TAU + i] = tau
-        # actuator force = kp (ctrl - theta) - kd dtheta  ==  tau
-        ctrl[i] = mpos[i] + (tau + kd * mvel[i]) / kp
-
-
-@jit
-def _post(b, c, qpos, qvel, sens, fsp, fsz, noise, idx):
-    """Measured joints, TCP pose and twist, and the F/T wrench into the state part of ``b``.
-
-    The wrench: the gauge-side reading ``sens`` clipped to the sensor's range, turned into the
-    environment's wrench on the tool (TCP frame, moments about the TCP, zero offset removed),
-    then through the sensor's signal path (:func:`contact_skills.sim.ft_sensor.deliver` on the
-    sensor's parameters ``fsp`` and state ``fsz``). Returns the next unused noise row."""
-    for i in range(7):
-        b[_S_JP + i] = qpos[i]
-        b[_S_JV + i] = qvel[i]
-        b[_S_QD + i] = b[_W_QIK + i]
-    _fk(qpos, c, b)
-    _mat_to_quat(b, _X_R, _X_Q)
-    # keep the measured quaternion on the commanded one's hemisphere
-    dot = 0.0
-    for i in range(4):
-        dot += b[_X_Q + i] * b[_S_QC + i]
-    sg = -1.0 if dot < 0.0 else 1.0
-    for i in range(3):
-        b[_S_P + i] = b[_X_P + i]
-    for i in range(4):
-        b[_S_Q + i] = sg * b[_X_Q + i]
-    for i in range(6):
-        acc = 0.0
-        for j in range(7):
-            acc += b[_X_JAC + 7 * i + j] * qvel[j]
-        b[_S_TW + i] = acc
-    # gravity in the TCP frame, g_t = R^T g_base, then in the sensor frame g_s = R_st g_t
-    g0, g1, g2 = c[_C_G], c[_C_G + 1], c[_C_G + 2]
-    gt0 = b[_X_R] * g0 + b[_X_R + 3] * g1 + b[_X_R + 6] * g2
-    gt1 = b[_X_R + 1] * g0 + b[_X_R + 4] * g1 + b[_X_R + 7] * g2
-    gt2 = b[_X_R + 2] * g0 + b[_X_R + 5] * g1 + b[_X_R + 8] * g2
-    R = _C_RST
-    m = c[_C_MT]
-    fg0 = m * (c[R] * gt0 + c[R + 1] * gt1 + c[R + 2] * gt2)
-    fg1 = m * (c[R + 3] * gt0 + c[R + 4] * gt1 + c[R + 5] * gt2)
-    fg2 = m * (c[R + 6] * gt0 + c[R + 7] * gt1 + c[R + 8] * gt2)
-    # environment on tool, sensor frame, about the sensor origin:
-    # F_env = -F_sensor - m g,  M_env = -M_sensor - c_s x m g
-    cs0, cs1, cs2 = c[_C_CS], c[_C_CS + 1], c[_C_CS + 2]
-    s0, s1, s2 = saturate(sens[0], fsp, 0), saturate(sens[1], fsp, 1), saturate(sens[2], fsp, 2)
-    f0, f1, f2 = -s0 - fg0, -s1 - fg1, -s2 - fg2
-    m0 = -saturate(sens[3], fsp, 3) - (cs1 * fg2 - cs2 * fg1)
-    m1 = -saturate(sens[4], fsp, 4) - (cs2 * fg0 - cs0 * fg2)
-    m2 = -saturate(sens[5], fsp, 5) - (cs0 * fg1 - cs1 * fg0)
-    # about the TCP: M_tcp = M_s + (p_s - p_tcp) x F
-    d0, d1, d2 = c[_C_DTS], c[_C_DTS + 1], c[_C_DTS + 2]
-    m0 += d1 * f2 - d2 * f1
-    m1 += d2 * f0 - d0 * f2
-    m2 += d0 * f1 - d1 * f0
-    # into the TCP frame: v_t = R_st^T v_s
-    for i in range(3):
-        ft = c[R + i] * f0 + c[R + 3 + i] * f1 + c[R + 6 + i] * f2
-        mt = c[R + i] * m0 + c[R + 3 + i] * m1 + c[R + 6 + i] * m2
-        b[_W_RAW + i] = ft
-        b[_W_RAW + 3 + i] = mt
-        b[_W_X + i] = ft - b[_W_FTOFF + i]
-        b[_W_X + 3 + i] = mt - b[_W_FTOFF + 3 + i]
-    return deliver(b[_W_X : _W_X + 6], fsp, fsz, noise, idx, b[_S_W : _S_W + 6])
 
 
 class SimulatedPanda(Robot):
@@ -540,28 +256,28 @@ class SimulatedPanda(Robot):
 
         self._bind_arm()
 
-        self._b = np.zeros(_B_N)
+        self._b = np.zeros(B_N)
         b = self._b
         self._state = RobotState(
-            p=b[_S_P:_S_Q], q=b[_S_Q:_S_W], wrench=b[_S_W:_S_JP], joint_pos=b[_S_JP:_S_JV],
-            joint_vel=b[_S_JV:_S_QD], q_d=b[_S_QD:_S_PC], p_c=b[_S_PC:_S_QC], q_c=b[_S_QC:_S_TW],
-            twist=b[_S_TW:_S_N],
+            p=b[S_P:S_Q], q=b[S_Q:S_W], wrench=b[S_W:S_JP], joint_pos=b[S_JP:S_JV],
+            joint_vel=b[S_JV:S_QD], q_d=b[S_QD:S_PC], p_c=b[S_PC:S_QC], q_c=b[S_QC:S_TW],
+            twist=b[S_TW:S_N],
         )
-        self._p_c, self._q_c = b[_S_PC:_S_QC], b[_S_QC:_S_TW]
-        self.q_d = b[_W_QIK : _W_QIK + 7]
+        self._p_c, self._q_c = b[S_PC:S_QC], b[S_QC:S_TW]
+        self.q_d = b[W_QIK : W_QIK + 7]
         """Joint targets of the current cycle (the IK solution), updated in place."""
-        self.dq_d = b[_W_DQD : _W_DQD + 7]
+        self.dq_d = b[W_DQD : W_DQD + 7]
         """Finite-difference velocity of ``q_d`` (rad/s); ``ddq_d``, ``dddq_d`` likewise."""
-        self.ddq_d = b[_W_DDQD : _W_DDQD + 7]
-        self.dddq_d = b[_W_DDDQD : _W_DDDQD + 7]
-        self.tau = b[_W_TAU : _W_TAU + 7]
+        self.ddq_d = b[W_DDQD : W_DDQD + 7]
+        self.dddq_d = b[W_DDDQD : W_DDDQD + 7]
+        self.tau = b[W_TAU : W_TAU + 7]
         """Joint torques commanded in the last cycle (after clipping to the torque limits)."""
-        self._c = np.zeros(_C_N)
+        self._c = np.zeros(C_N)
         self._noise = np.empty((4096, 6))
         self._noise_i = 0
         self._k = 0
         self._error: str | None = None
-        self._wrench = b[_S_W:_S_JP]
+        self._wrench = b[S_W:S_JP]
         self._setup_geometry()
         self._checker = limit_checker
         self.limit_checker = limit_checker  # (reset() below resets it)
@@ -653,10 +369,10 @@ class SimulatedPanda(Robot):
         m, c = self.model, self._c
         for i in range(7):
             body = m.body(f"link{i + 1}")
-            c[_C_CP + 3 * i : _C_CP + 3 * i + 3] = body.pos
+            c[C_CP + 3 * i : C_CP + 3 * i + 3] = body.pos
             r = np.empty(9)
             mujoco.mju_quat2Mat(r, body.quat)
-            c[_C_CR + 9 * i : _C_CR + 9 * i + 9] = r
+            c[C_CR + 9 * i : C_CR + 9 * i + 9] = r
         d = mujoco.MjData(m)
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
@@ -669,13 +385,13 @@ class SimulatedPanda(Robot):
         ft_pos = r7.T @ (d.site_xpos[fts] - p7)
         ft_rot = r7.T @ d.site_xmat[fts].reshape(3, 3)
         com = r7.T @ (d.subtree_com[tool] - p7)
-        c[_C_TP : _C_TP + 3] = tcp_pos
-        c[_C_TR : _C_TR + 9] = tcp_rot.ravel()
-        c[_C_RST : _C_RST + 9] = (ft_rot.T @ tcp_rot).ravel()
-        c[_C_DTS : _C_DTS + 3] = ft_rot.T @ (ft_pos - tcp_pos)
-        c[_C_CS : _C_CS + 3] = ft_rot.T @ (com - ft_pos)
-        c[_C_MT] = m.body_subtreemass[tool]
-        c[_C_G : _C_G + 3] = base_rot.T @ m.opt.gravity
+        c[C_TP : C_TP + 3] = tcp_pos
+        c[C_TR : C_TR + 9] = tcp_rot.ravel()
+        c[C_RST : C_RST + 9] = (ft_rot.T @ tcp_rot).ravel()
+        c[C_DTS : C_DTS + 3] = ft_rot.T @ (ft_pos - tcp_pos)
+        c[C_CS : C_CS + 3] = ft_rot.T @ (com - ft_pos)
+        c[C_MT] = m.body_subtreemass[tool]
+        c[C_G : C_G + 3] = base_rot.T @ m.opt.gravity
         self._base_pos, self._base_rot = base_pos, base_rot
         # the compiled chain must reproduce MuJoCo's TCP (at the current qpos0 configuration)
         q0 = d.qpos[self._qa : self._qa + 7].copy()
@@ -704,16 +420,16 @@ class SimulatedPanda(Robot):
                 raise ValueError(f"joint springs {k.tolist()} Nm/rad must be stiffer than the "
                                  f"joint impedance {self.kp.tolist()} to keep it at the link")
             kp_actuated = self.kp * k / (k - self.kp)
-            c[_C_KINV : _C_KINV + 7] = 1.0 / k
+            c[C_KINV : C_KINV + 7] = 1.0 / k
         else:
-            c[_C_KINV : _C_KINV + 7] = 0.0
-        c[_C_KP : _C_KP + 7] = kp_actuated
-        c[_C_KD : _C_KD + 7] = self.kd
-        c[_C_TAU : _C_TAU + 7] = self.robot.tau_max
-        c[_C_QMIN : _C_QMIN + 7] = self.robot.q_min
-        c[_C_QMAX : _C_QMAX + 7] = self.robot.q_max
-        c[_C_GD : _C_GD + 7] = self.guide_damping
-        c[_C_DT], c[_C_LAM2], c[_C_KNULL], c[_C_NIT] = (
+            c[C_KINV : C_KINV + 7] = 0.0
+        c[C_KP : C_KP + 7] = kp_actuated
+        c[C_KD : C_KD + 7] = self.kd
+        c[C_TAU : C_TAU + 7] = self.robot.tau_max
+        c[C_QMIN : C_QMIN + 7] = self.robot.q_min
+        c[C_QMAX : C_QMAX + 7] = self.robot.q_max
+        c[C_GD : C_GD + 7] = self.guide_damping
+        c[C_DT], c[C_LAM2], c[C_KNULL], c[C_NIT] = (
             DT, self.ik_damping**2, self.null_gain, self.ik_iters)
         # actuator force = kp (ctrl - q) - kd dq: implicitfast integrates the -kd dq implicitly
         a = slice(self._aa, self._aa + 7)
@@ -740,13 +456,13 @@ class SimulatedPanda(Robot):
         q0 = np.array(self.q_rest if joint_pos is None else joint_pos, float)
         # the IK's null space pulls toward the posture of the reset (the real robot keeps its
         # elbow): a pull toward any other posture would start with a joint-velocity step
-        self._c[_C_QREST : _C_QREST + 7] = q0
+        self._c[C_QREST : C_QREST + 7] = q0
         self._qpos[:] = q0
         if self.elastic:  # rotors where the springs carry the arm's weight: at rest from the start
             mujoco.mj_step1(m, d)
-            self._mpos[:] = q0 + self._bias * self._c[_C_KINV : _C_KINV + 7]
+            self._mpos[:] = q0 + self._bias * self._c[C_KINV : C_KINV + 7]
         b[:] = 0.0
-        for k in (_W_QIK, _W_QPREV, _W_HOLD):
+        for k in (W_QIK, W_QPREV, W_HOLD):
             b[k : k + 7] = q0
         self._error = None
         self._state.error = None
@@ -785,8 +501,8 @@ class SimulatedPanda(Robot):
             self._cycle(1)
 
     def _cycle(self, mode: int) -> None:
-        _pre(self._b, self._c, self._qpos, self._qvel, self._mpos, self._mvel, self._bias,
-             self._ctrl, mode)
+        joint_impedance(self._b, self._c, self._qpos, self._qvel, self._mpos, self._mvel,
+                        self._bias, self._ctrl, mode)
         if mode == 0 and self._check is not None:
             err = self._check(self._p_c, self._q_c, self.q_d, self._wrench)
             if err is not None:
@@ -825,7 +541,7 @@ class SimulatedPanda(Robot):
     def _measure(self) -> None:
         if self._noise_i + self._noise_rows > len(self._noise):
             self._refill_noise()
-        self._noise_i = _post(self._b, self._c, self._qpos, self._qvel, self._sens, self._fsp,
+        self._noise_i = measure(self._b, self._c, self._qpos, self._qvel, self._sens, self._fsp,
                               self._fsz, self._noise, self._noise_i)
 
     def _refill_noise(self) -> None:
@@ -836,9 +552,9 @@ class SimulatedPanda(Robot):
         """Stop on ``err``: hold the measured joint position from this cycle on."""
         self._error = err
         self._state.error = err
-        self._b[_W_HOLD : _W_HOLD + 7] = self._qpos
-        _pre(self._b, self._c, self._qpos, self._qvel, self._mpos, self._mvel, self._bias,
-             self._ctrl, 1)
+        self._b[W_HOLD : W_HOLD + 7] = self._qpos
+        joint_impedance(self._b, self._c, self._qpos, self._qvel, self._mpos, self._mvel,
+                        self._bias, self._ctrl, 1)
 
     # ------------------------------------------------------------------ extras
     def hand_guide_step(self, wrench: ArrayLike, point: ArrayLike | None = None) -> RobotState:
@@ -866,8 +582,8 @@ class SimulatedPanda(Robot):
         mom = rot @ w[3:] + np.cross(pt - self._xipos7, f)  # moment about link 7's centre of mass
         self._xfrc7[:3] = f
         self._xfrc7[3:] = mom
-        _pre(self._b, self._c, self._qpos, self._qvel, self._mpos, self._mvel, self._bias,
-             self._ctrl, 3)
+        joint_impedance(self._b, self._c, self._qpos, self._qvel, self._mpos, self._mvel,
+                        self._bias, self._ctrl, 3)
         self._substeps()
         self._xfrc7[:] = 0.0
         mujoco.mj_step1(self.model, self.data)
@@ -879,12 +595,12 @@ class SimulatedPanda(Robot):
 
     def _flange_pose(self):
         """Flange origin in the base frame, at the measured joints: (rotation, origin, None)."""
-        b = np.zeros(_B_N)
+        b = np.zeros(B_N)
         c = self._c.copy()
-        c[_C_TP : _C_TP + 3] = [0.0, 0.0, panda.PANDA_FLANGE_D]
-        c[_C_TR : _C_TR + 9] = np.eye(3).ravel()
-        _fk(self._qpos.copy(), c, b)
-        return b[_X_R : _X_R + 9].reshape(3, 3).copy(), b[_X_P : _X_P + 3].copy(), None
+        c[C_TP : C_TP + 3] = [0.0, 0.0, panda.PANDA_FLANGE_D]
+        c[C_TR : C_TR + 9] = np.eye(3).ravel()
+        tcp_fk(self._qpos.copy(), c, b)
+        return b[X_R : X_R + 9].reshape(3, 3).copy(), b[X_P : X_P + 3].copy(), None
 
     def recover(self) -> None:
         """Clear the error (libfranka's ``automaticErrorRecovery``). The robot stays where it is;
@@ -892,7 +608,7 @@ class SimulatedPanda(Robot):
         self._error = None
         self._state.error = None
         b = self._b
-        b[_W_QIK : _W_QIK + 7] = b[_W_HOLD : _W_HOLD + 7]
+        b[W_QIK : W_QIK + 7] = b[W_HOLD : W_HOLD + 7]
         self._path.reset(self._state.p, self._state.q)
         self._reset_checker()
 
@@ -901,9 +617,9 @@ class SimulatedPanda(Robot):
         as one zeroes a real sensor at rest in free space. The sensor's filter and delay line
         move with the offset, so zeroing itself starts no transient."""
         b = self._b
-        old = b[_W_FTOFF : _W_FTOFF + 6].copy()
-        b[_W_FTOFF : _W_FTOFF + 6] = b[_W_RAW : _W_RAW + 6]
-        shift_zero(self._fsz, b[_S_W:_S_JP], old, b[_W_FTOFF : _W_FTOFF + 6])
+        old = b[W_FTOFF : W_FTOFF + 6].copy()
+        b[W_FTOFF : W_FTOFF + 6] = b[W_RAW : W_RAW + 6]
+        shift_zero(self._fsz, b[S_W:S_JP], old, b[W_FTOFF : W_FTOFF + 6])
 
     def set_contact_params(self, **kw) -> None:
         """:func:`contact_skills.sim.panda.set_contact_params` on this robot's model."""
@@ -937,27 +653,27 @@ class SimulatedPanda(Robot):
     def fk(self, joint_pos: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """TCP pose ``(p, q)`` in the base frame for joint angles ``joint_pos`` (same chain as the
         robot's IK and measurement)."""
-        b = np.zeros(_B_N)
-        _fk(np.asarray(joint_pos, float), self._c, b)
-        _mat_to_quat(b, _X_R, _X_Q)
-        return b[_X_P : _X_P + 3].copy(), b[_X_Q : _X_Q + 4].copy()
+        b = np.zeros(B_N)
+        tcp_fk(np.asarray(joint_pos, float), self._c, b)
+        mat_to_quat(b, X_R, X_Q)
+        return b[X_P : X_P + 3].copy(), b[X_Q : X_Q + 4].copy()
 
     def solve_ik(self, p: ArrayLike, q: ArrayLike, joint_init: ArrayLike | None = None, *,
                  iters: int = 500, tol: float = 1e-10) -> np.ndarray:
         """Joint angles that put the TCP at pose ``(p, q)`` (base frame), by the robot's own
         damped-least-squares steps from ``joint_init`` (default ``q_rest``), with the null-space
         pull toward ``joint_init``. Raises ``ValueError`` if the pose is not reached to 1e-6."""
-        b = np.zeros(_B_N)
+        b = np.zeros(B_N)
         c = self._c.copy()
         q0 = np.array(self.q_rest if joint_init is None else joint_init, float)
-        c[_C_QREST : _C_QREST + 7] = q0
-        b[_S_PC:_S_QC] = np.asarray(p, float)
-        b[_S_QC:_S_TW] = np.asarray(q, float)
-        qd = b[_W_QIK : _W_QIK + 7]
+        c[C_QREST : C_QREST + 7] = q0
+        b[S_PC:S_QC] = np.asarray(p, float)
+        b[S_QC:S_TW] = np.asarray(q, float)
+        qd = b[W_QIK : W_QIK + 7]
         qd[:] = q0
         err = np.inf
         for _ in range(iters):
-            err = _ik_step(b, c, qd)
+            err = ik_step(b, c, qd)
             if err < tol:
                 break
         p_got, q_got = self.fk(qd)
