@@ -357,10 +357,9 @@ def train(task: str | Task | None = None, dmp: ContactDMP | int | None = None, *
         task, dmp, steps, seed, envs, run_dir, store, run_id, checkpoint_every, env_kwargs,
         sac_kwargs, robot, algo)
     dmp_obj = load_dmp(run_dir / "dmp.npz")
-    total, n_envs, seed_ = config["steps"], config["envs"], config["seed"]
+    n_envs = config["envs"]
     rows: list[dict[str, Any]] = list(manifest["curve"]) if manifest else []
     next_trials = manifest["next_trials"] if manifest else list(range(n_envs))
-    resumed_from = manifest["step"] if manifest else None
     on_robot = robot_env is not None
     if on_robot:
         subprocess = False  # the robot is this process's
@@ -371,85 +370,132 @@ def train(task: str | Task | None = None, dmp: ContactDMP | int | None = None, *
     if on_robot:
         venv = _robot_vec_env(robot_env, config, dmp_obj)
     else:
-        venv = _vec_env(config["task"], dmp_obj, config["env"], seed_, next_trials, subprocess)
+        venv = _vec_env(config["task"], dmp_obj, config["env"], config["seed"], next_trials,
+                        subprocess)
     if subprocess:
         venv = OverlappedTraining(venv)
     state: dict[str, Any] = {"ended": [0] * n_envs, "last": manifest["step"] if manifest else 0,
                              "checkpoint": None, "checkpoint_id": None}
     if manifest:
         state["checkpoint"] = run_dir / "checkpoints" / manifest["model"]
-    model = None
-    tb: dict[str, Any] = {"writer": None, "since": len(rows)}
+    session = _Session(run_dir=run_dir, run_id=run_id, store=store, total=config["steps"],
+                       n_envs=n_envs, rows=rows, next_trials=next_trials, state=state,
+                       progress=progress, resumed_from=manifest["step"] if manifest else None,
+                       t_start=t_start, since=len(rows))
+    return _learn(session, venv, config, manifest, tensorboard, on_robot, subprocess, cpu_start)
 
-    def checkpoint() -> None:
+
+@dataclass
+class _Session:
+    """One call of :func:`train`: the run, what this call has done to it so far (``state``:
+    episodes ended per environment, the last checkpoint's step, path and store id; the learner
+    once it is built) and the TensorBoard writer, shared by the checkpoints, the learning-curve
+    callback and the :class:`RunInfo` it returns."""
+
+    run_dir: Path
+    run_id: int | None
+    store: Any
+    total: int
+    n_envs: int
+    rows: list[dict[str, Any]]
+    next_trials: list[int]
+    state: dict[str, Any]
+    progress: Callable[[dict[str, Any]], None] | None
+    resumed_from: int | None
+    t_start: float
+    since: int
+    """Rows before this index were in an earlier checkpoint's ``checkpoint/success_rate``."""
+    model: Any = None
+    start_steps: int = 0
+    writer: Any = None
+
+    def checkpoint(self) -> None:
+        """Write a checkpoint of the learner as it is (module docstring), and report it."""
+        model, state, rows = self.model, self.state, self.rows
         model.run_pending()
         step = int(model.num_timesteps)
-        nt = [next_trials[i] + (state["ended"][i] + 1) * n_envs for i in range(n_envs)]
-        path, cid = _write_checkpoint(model, run_dir, step, rows, nt, store, run_id,
-                                      state["last"])
+        n_envs = self.n_envs
+        nt = [self.next_trials[i] + (state["ended"][i] + 1) * n_envs for i in range(n_envs)]
+        path, cid = _write_checkpoint(model, self.run_dir, step, rows, nt, self.store,
+                                      self.run_id, state["last"])
         state.update(last=step, checkpoint=path, checkpoint_id=cid)
-        if tb["writer"] is not None:
-            ended = rows[tb["since"]:]
+        if self.writer is not None:
+            ended = rows[self.since:]
             if ended:
-                tb["writer"].add_scalar("checkpoint/success_rate",
-                                        sum(r["success"] for r in ended) / len(ended), step)
-            tb["since"] = len(rows)
-            tb["writer"].flush()
-        if progress:
-            progress({"checkpoint": str(path), "step": step, "total_steps": total})
+                self.writer.add_scalar("checkpoint/success_rate",
+                                       sum(r["success"] for r in ended) / len(ended), step)
+            self.since = len(rows)
+            self.writer.flush()
+        if self.progress:
+            self.progress({"checkpoint": str(path), "step": step, "total_steps": self.total})
 
-    def info() -> RunInfo:
-        wall = time.perf_counter() - t_start
-        return RunInfo(run_id=run_id, run_dir=run_dir, steps=int(model.num_timesteps),
-                       total_steps=total, episodes=len(rows), checkpoint=state["checkpoint"],
-                       checkpoint_id=state["checkpoint_id"], resumed_from=resumed_from,
-                       wall_time=wall,
-                       steps_per_second=(model.num_timesteps - start_steps) / max(wall, 1e-9))
+    def checkpoint_if_new(self) -> None:
+        """:meth:`checkpoint`, unless the last one is of the learner's current step."""
+        if self.state["last"] != self.model.num_timesteps or self.state["checkpoint"] is None:
+            self.checkpoint()
 
+    def info(self) -> RunInfo:
+        """What this call has done so far, as :func:`train` returns it."""
+        model, state = self.model, self.state
+        wall = time.perf_counter() - self.t_start
+        return RunInfo(run_id=self.run_id, run_dir=self.run_dir, steps=int(model.num_timesteps),
+                       total_steps=self.total, episodes=len(self.rows),
+                       checkpoint=state["checkpoint"], checkpoint_id=state["checkpoint_id"],
+                       resumed_from=self.resumed_from, wall_time=wall,
+                       steps_per_second=(model.num_timesteps - self.start_steps)
+                       / max(wall, 1e-9))
+
+
+def _learn(session: _Session, venv, config: dict[str, Any], manifest: dict[str, Any] | None,
+           tensorboard: str | Path | None, on_robot: bool, subprocess: bool,
+           cpu_start: float) -> RunInfo:
+    """Build the learner (new, or from the last checkpoint), train it to the run's total steps,
+    checkpoint it and return what was done; on Ctrl-C between episodes checkpoint it as it is
+    and raise :class:`TrainingInterrupted`. Closes ``venv`` and books the run's CPU time."""
+    store, run_id = session.store, session.run_id
     try:
-        model = _model(venv, config, manifest, run_dir, on_robot)
+        session.model = model = _model(venv, config, manifest, session.run_dir, on_robot)
         if tensorboard is not None:
             from stable_baselines3.common.logger import configure
 
             model.set_logger(configure(str(tensorboard), ["tensorboard"]))
-            tb["writer"] = _tensorboard_writer(model.logger)
+            session.writer = _tensorboard_writer(model.logger)
         if on_robot:
             _warm_up(model)
         if subprocess:
             venv.attach(model)
-        start_steps = model.num_timesteps
+        session.start_steps = model.num_timesteps
 
         if store is not None:
             store.update_training_run(run_id, status="running")
-        remaining = total - model.num_timesteps
+        remaining = session.total - model.num_timesteps
         if remaining > 0:
-            callback = _curve_callback(rows, state, progress, total, config["checkpoint_every"],
-                                       checkpoint, between_episodes=on_robot,
-                                       writer=tb["writer"])
+            callback = _curve_callback(session.rows, session.state, session.progress,
+                                       session.total, config["checkpoint_every"],
+                                       session.checkpoint, between_episodes=on_robot,
+                                       writer=session.writer)
             # with TensorBoard, SB3 dumps its scalars after every episode (default: every 4th)
             model.learn(remaining, callback=callback, reset_num_timesteps=False,
-                        **({} if tb["writer"] is None else {"log_interval": 1}))
+                        **({} if session.writer is None else {"log_interval": 1}))
         model.run_pending()
-        if state["last"] != model.num_timesteps or state["checkpoint"] is None:
-            checkpoint()
+        session.checkpoint_if_new()
         if store is not None:
             store.update_training_run(run_id, status="finished", steps=int(model.num_timesteps))
-        return info()
+        return session.info()
     except InterruptedAtRest as e:
-        if model is None:
+        if session.model is None:
             raise
-        if state["last"] != model.num_timesteps or state["checkpoint"] is None:
-            checkpoint()  # the learner is between updates: its state is whole
+        session.checkpoint_if_new()  # the learner is between updates: its state is whole
         if store is not None:
             store.update_training_run(run_id, status="interrupted")
-        raise TrainingInterrupted(info()) from e
+        raise TrainingInterrupted(session.info()) from e
     except BaseException:
         if store is not None:
             store.update_training_run(run_id, status="interrupted")
         raise
     finally:
-        if tb["writer"] is not None:
-            model.logger.close()
+        if session.writer is not None:
+            session.model.logger.close()
         venv.close()  # joins the environments' processes, so that their CPU time counts
         if store is not None:
             store.add_training_cpu(run_id, process_tree_cpu_seconds() - cpu_start)
