@@ -45,9 +45,10 @@ def store(tmp_path, peg):
         yield s
 
 
-def put(store: Store, result, **kw) -> int:
-    return P.store_result(store, result, dmp_id=store.dmp_id, task="peg-in-hole", stiffness=K,
-                          offset=(0.0, 0.0, 0.0), condition="fixed", **kw)
+def put(store: Store, result, *, full_rate: bool | None = None, marks=(), **spec) -> int:
+    """Store ``result`` as an episode of the store's DMP; ``spec`` replaces fields of its spec."""
+    ran = replace(result.spec, **{"dmp_id": store.dmp_id, "condition": "fixed", **spec})
+    return P.save(store, replace(result, spec=ran), full_rate=full_rate, marks=marks)
 
 
 def float32(record) -> dict[str, np.ndarray]:
@@ -57,12 +58,12 @@ def float32(record) -> dict[str, np.ndarray]:
 def test_compact_episode_keeps_the_events_exactly_and_fits_the_budget(store, peg):
     *_, result = peg
     full = float32(result.record)
-    compact = put(store, result, options=OPTIONS)
-    whole = put(store, result, options=OPTIONS, full_rate=True)
+    compact = put(store, result)
+    whole = put(store, result, full_rate=True)
     # the budget of a full reproduce: 300 MB for about 10,000 episodes
     assert store.episode_bytes(compact) < 30_000 < store.episode_bytes(whole)
 
-    rec = P.load_record(store, put(store, result, options=OPTIONS, marks=[4000]))
+    rec = P.load_record(store, put(store, result, marks=[4000]))
     cycles, n = rec.meta["cycles"], len(result.record)
     assert not rec.meta["full_rate"] and rec.meta["n_cycles"] == n and len(rec) == len(cycles) < n
     for name, a in full.items():  # the kept rows are the record's own, at their true t
@@ -84,7 +85,10 @@ def test_compact_episode_keeps_the_events_exactly_and_fits_the_budget(store, peg
 
 def test_regeneration_reproduces_the_full_record_and_checks_it(store, peg):
     *_, result = peg
-    episode = put(store, result, options=OPTIONS)
+    episode = put(store, result)
+    spec = P.stored_spec(store, store.get_episode(episode, with_arrays=False))
+    assert spec.description() == replace(result.spec, dmp_id=store.dmp_id,
+                                         condition="fixed").description()
     again = P.regenerate_record(store, episode)
     assert again.meta["verified"] == "the stored hash" and again.meta["full_rate"]
     for name, a in result.record.arrays().items():
@@ -95,7 +99,7 @@ def test_regeneration_reproduces_the_full_record_and_checks_it(store, peg):
     tampered[7000, 2] += 1e-3
     forged = replace(result, record=replace(result.record, wrench=tampered))
     with pytest.raises(P.RegenerationError, match="re-ran differently"):
-        P.regenerate_record(store, put(store, forged, options=OPTIONS))
+        P.regenerate_record(store, put(store, forged))
 
 
 def test_a_schedule_episode_regenerates_under_its_schedule(store, peg):
@@ -106,15 +110,16 @@ def test_a_schedule_episode_regenerates_under_its_schedule(store, peg):
     task, _, dmp, _ = peg
     schedule = ThresholdSchedule((1200.0, 25.0), (300.0, 7.0), 5.0)
     (r,) = run_trials(task, dmp, schedule, [1], seed=0, **OPTIONS)
-    free = schedule.free.tolist()
-    args = dict(dmp_id=store.dmp_id, task="peg-in-hole", stiffness=free, offset=(0.0, 0.0, 0.0),
-                condition="schedule", options=OPTIONS)
-    episode = P.store_result(store, r, schedule=schedule.params, **args)
+    assert r.spec.source is schedule and r.spec.rig == "simulated"
+    episode = put(store, r, condition="schedule")
+    stored = store.get_episode(episode, with_arrays=False)
+    assert stored.metadata["schedule"] == schedule.params
+    assert stored.stiffness == schedule.free.tolist()  # its free-space stiffness
     again = P.regenerate_record(store, episode)
     np.testing.assert_array_equal(again.K, r.record.K)
     assert not np.array_equal(r.record.K[0], r.record.K[-1])  # it did switch
-    with pytest.raises(P.RegenerationError, match="re-ran differently"):
-        P.regenerate_record(store, P.store_result(store, r, **args))
+    with pytest.raises(P.RegenerationError, match="re-ran differently"):  # passed off as fixed
+        P.regenerate_record(store, put(store, r, source=FixedStiffness(schedule.free)))
 
 
 def test_settings_are_kept_faithfully_or_refused_at_store_time(store, peg):
@@ -124,35 +129,39 @@ def test_settings_are_kept_faithfully_or_refused_at_store_time(store, peg):
                "robot_options": {"ft_sensor": Axia80(noise=(0.2, 0.01), latency=2),
                                  "cutoff_frequency": 50.0}}
     wider = get_task("peg-in-hole", replace(task.params, friction_range=(0.25, 0.35)))
-    episode = P.store_result(store, result, dmp_id=store.dmp_id, task=wider, stiffness=K,
-                             offset=(0.0, 1e-3, 0.0), condition="x", options=options)
+    episode = put(store, result, task=wider, offset=(0.0, 1e-3, 0.0), condition="x",
+                  options=options)
     spec = store.get_episode(episode, with_arrays=False).regeneration
     assert P._decode(spec["options"]) == options
     assert P._decode(spec["task_params"]) == wider.params
 
     before = store.counts()["episodes"]
-    for bad, words in (({"robot_options": {"ft_sensor": object()}}, "cannot be stored"),
-                       ({"wrench_cutoff": np.array([30.0])}, "cannot be stored"),
-                       ({"workers": 2}, "unknown trial options"),
-                       ({"offset": (0.0, 0.002, 0.0)}, "offset differs")):
+    for bad, words in (({"options": {"robot_options": {"ft_sensor": object()}}},
+                        "cannot be stored"),
+                       ({"options": {"wrench_cutoff": np.array([30.0])}}, "cannot be stored"),
+                       ({"options": {"workers": 2}}, "unknown trial options"),
+                       ({"dmp_id": None}, "DMP is not in the store")):
         with pytest.raises(ValueError, match=words):
-            put(store, result, options=bad)
+            P.save(store, replace(result, spec=replace(result.spec, **{"dmp_id": store.dmp_id,
+                                                                      **bad})))
+    with pytest.raises(ValueError, match="without its EpisodeSpec"):
+        P.save(store, replace(result, spec=None))
+    with pytest.raises(ValueError, match="not one of its options"):
+        replace(result.spec, options={"offset": (0.0, 0.002, 0.0)})
     assert store.counts()["episodes"] == before
 
 
-def test_real_robot_and_unknown_settings_stay_full_rate(store, peg):
+def test_real_robot_episodes_stay_full_rate(store, peg):
     *_, result = peg
-    real = put(store, result, options=OPTIONS, source="fr3-lab-2")
-    unknown = put(store, result)
-    for episode in (real, unknown):
-        assert store.get_episode(episode, with_arrays=False).full_rate
-        assert P.load_record(store, episode).meta["full_rate"]
+    real = put(store, result, rig="fr3-lab-2")
+    assert store.get_episode(real, with_arrays=False).full_rate
+    assert store.get_episode(real, with_arrays=False).regeneration is None
+    assert P.load_record(store, real).meta["full_rate"]
     with pytest.raises(P.RegenerationError, match="not in simulation"):
         P.regenerate_record(store, real)
     before = store.counts()["episodes"]
-    for kw in ({"options": OPTIONS, "source": "fr3-lab-2"}, {}):
-        with pytest.raises(ValueError, match="can be stored compact"):
-            put(store, result, full_rate=False, **kw)
+    with pytest.raises(ValueError, match="cannot be stored compact"):
+        put(store, result, full_rate=False, rig="fr3-lab-2")
     assert store.counts()["episodes"] == before
 
 

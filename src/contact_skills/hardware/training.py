@@ -2,15 +2,13 @@
 
 :class:`RobotEnv` is the paper's environment (:class:`~contact_skills.rl.env.SkillEnv`: the same
 state, action, reward, termination and step as the simulated
-:class:`~contact_skills.rl.env.ContactSkillEnv`) on the episodes of
-:mod:`contact_skills.hardware.episodes`: a reset is
-:func:`~contact_skills.hardware.episodes.start_episode` (recovery after a reflex, the smooth joint
-move back to the joints the arm had when training began, the sensor zeroed at rest there, the DMP
-rolled out from the measured pose), and an ended episode is brought to rest
-(:func:`~contact_skills.hardware.episodes.end_episode`) and handed to ``on_episode``. A reflex or a
-guard stop ends the episode as ``error``: terminated, with the paper's error reward, and the next
-reset recovers the robot, so training goes on. There is no scene to judge by, so ``is_success`` is
-the outcome ``finished``.
+:class:`~contact_skills.rl.env.ContactSkillEnv`) on a robot's rig
+(:class:`~contact_skills.runtime.franka_rig.FrankaRig`): a reset begins an episode (recovery
+after a reflex, the smooth joint move back to the joints the arm had when training began, the
+sensor zeroed at rest there, the DMP rolled out from the measured pose), and an ended episode is
+brought to rest and handed to ``on_episode``. A reflex or a guard stop ends the episode as
+``error``: terminated, with the paper's error reward, and the next reset recovers the robot, so
+training goes on. There is no scene to judge by, so ``is_success`` is the outcome ``finished``.
 
 :func:`train_on_robot` runs :func:`contact_skills.rl.train.train` with it, in this process (SAC
 updates and checkpoints between episodes, never during one: see :mod:`contact_skills.rl.train`),
@@ -36,9 +34,11 @@ from numpy.typing import ArrayLike
 
 from contact_skills.core.interruption import Interruption
 from contact_skills.dmp import ContactDMP
-from contact_skills.hardware.episodes import Episode, as_trial_result, end_episode, start_episode
 from contact_skills.rl.env import SkillEnv
+from contact_skills.runtime.episode import EpisodeSpec, TrialResult
 from contact_skills.runtime.execution import Execution
+from contact_skills.runtime.franka_rig import FrankaRig
+from contact_skills.runtime.stiffness import FixedStiffness
 from contact_skills.runtime.task import Task
 
 __all__ = ["ROBOT_SETTINGS", "TRAINING_CONDITION", "RobotEnv", "RobotTraining",
@@ -107,7 +107,8 @@ def run_episode_count(store, dmp_id: int, run_id: int | None) -> int:
 
 
 class RobotEnv(SkillEnv):
-    """One episode of ``dmp`` on a real robot per episode (module docstring).
+    """One episode of ``dmp`` on a real robot per episode (module docstring), begun and ended by
+    a :class:`~contact_skills.runtime.franka_rig.FrankaRig`.
 
     Parameters
     ----------
@@ -116,14 +117,18 @@ class RobotEnv(SkillEnv):
         the skill starts.
     task, dmp
         The task (its gain limits, termination rule and initial stiffness) and the skill.
+    robot_kind
+        The rig's name, kept with every episode (``"fr3"`` or ``"panda"``).
     interruption
         The entered :class:`~contact_skills.core.interruption.Interruption` whose Ctrl-C stops the
         training between episodes.
     on_episode
-        Called with each ended :class:`~contact_skills.hardware.episodes.Episode`; returns its store
-        id (reported in the last step's ``info["episode_id"]``) or ``None``.
+        Called with each ended episode's :class:`~contact_skills.runtime.episode.TrialResult`;
+        returns its store id (reported in the last step's ``info["episode_id"]``) or ``None``.
     first_episode
         Index of the first episode (a resumed run counts on).
+    dmp_id
+        The skill's id in the store, for the episodes' specs.
     K0, policy_period, rate_limit, wrench_cutoff, extra_observations, reward_params, reward_scale,
     completion
         As :class:`~contact_skills.rl.env.SkillEnv` (``K0`` default: the task's stiffness). A
@@ -131,13 +136,14 @@ class RobotEnv(SkillEnv):
         the ``"task"`` completion rewards as the paper's does.
     """
 
-    def __init__(self, robot, task: Task, dmp: ContactDMP, *, interruption: Interruption,
-                 on_episode: Callable[[Episode], int | None] | None = None,
-                 first_episode: int = 0, K0: ArrayLike | None = None, **settings: Any) -> None:
+    def __init__(self, robot, task: Task, dmp: ContactDMP, *, robot_kind: str,
+                 interruption: Interruption,
+                 on_episode: Callable[[TrialResult], int | None] | None = None,
+                 first_episode: int = 0, dmp_id: int | None = None, K0: ArrayLike | None = None,
+                 **settings: Any) -> None:
         super().__init__(task, K0, **settings)
-        self.robot, self.task, self.dmp = robot, task, dmp
-        self.start_joints = robot.read_state().joint_pos.copy()
-        """Where every episode starts: the joints the arm had when the environment was made."""
+        self.task, self.dmp, self.dmp_id = task, dmp, dmp_id
+        self.rig = FrankaRig(robot, robot_kind, interruption=interruption)
         self.interruption = interruption
         self.on_episode = on_episode
         self.index = int(first_episode) - 1
@@ -145,10 +151,10 @@ class RobotEnv(SkillEnv):
 
     def _begin(self, seed: int | None, options: dict[str, Any] | None
                ) -> tuple[Execution, dict[str, Any]]:
-        self.interruption.check()
-        ex = start_episode(self.robot, self.dmp, self.task, self.K0, self.start_joints,
-                           wrench_cutoff=self.wrench_cutoff)
-        self.interruption.check()  # pressed during the move back: the skill does not start
+        spec = EpisodeSpec(self.task, self.dmp, FixedStiffness(self.K0), trial=self.index + 1,
+                           options={"wrench_cutoff": self.wrench_cutoff}, dmp_id=self.dmp_id,
+                           condition=TRAINING_CONDITION)
+        ex = self.rig.begin(spec)  # Ctrl-C before or during the move back: no episode
         self.index += 1
         return ex, {"episode": self.index}
 
@@ -160,12 +166,11 @@ class RobotEnv(SkillEnv):
         return super().step(action)
 
     def _judge(self) -> dict[str, Any]:
-        ep = end_episode(self.robot, self.execution, self.index)
-        episode_id = self.on_episode(ep) if self.on_episode is not None else None
-        outcome = ep.record.outcome.value
-        return {"outcome": outcome, "reason": ep.record.reason,
-                "is_success": outcome == "finished", "episode": self.index,
-                "episode_id": episode_id, "timing": ep.timing}
+        result = self.rig.end()
+        episode_id = self.on_episode(result) if self.on_episode is not None else None
+        return {"outcome": result.outcome, "reason": result.reason,
+                "is_success": result.success, "episode": self.index,
+                "episode_id": episode_id, "timing": result.info["timing"]}
 
 
 class RobotTraining:
@@ -181,27 +186,22 @@ class RobotTraining:
         self.episode_ids: list[int] = []
 
     def __call__(self, config: dict[str, Any], dmp: ContactDMP) -> RobotEnv:
-        from contact_skills.storage.persistence import store_result
+        from contact_skills.storage.persistence import save
 
         settings = {k: v for k, v in config["env"].items() if k != "offset"}
         if np.any(np.asarray(config["env"].get("offset", (0.0, 0.0, 0.0)), float) != 0.0):
             raise ValueError("a real robot's set-up is where it is: no offset")
         run_id = config.get("run_id")
         stored = run_episode_count(self.store, self.dmp_id, run_id)
-        env: RobotEnv
-
-        def keep(ep: Episode) -> int:
-            result = as_trial_result(ep, training_run=run_id)
-            episode_id = store_result(self.store, result, dmp_id=self.dmp_id,
-                                      task=self.task.name, stiffness=env.K0,
-                                      offset=[0.0, 0.0, 0.0], condition=TRAINING_CONDITION,
-                                      options=None, source=self.robot_kind)
+        def keep(result: TrialResult) -> int:
+            result.info["training_run"] = run_id
+            episode_id = save(self.store, result)
             self.episode_ids.append(episode_id)
             return episode_id
 
-        env = RobotEnv(self.robot, self.task, dmp, interruption=self.interruption,
-                       on_episode=keep, first_episode=stored, **settings)
-        return env
+        return RobotEnv(self.robot, self.task, dmp, robot_kind=self.robot_kind,
+                        interruption=self.interruption, on_episode=keep, first_episode=stored,
+                        dmp_id=self.dmp_id, **settings)
 
 
 def train_on_robot(robot, task: Task, store, dmp_id: int, robot_kind: str,

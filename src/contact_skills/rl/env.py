@@ -85,9 +85,11 @@ from contact_skills.rl.reward import (
     reward,
     scaled_to_termination,
 )
+from contact_skills.runtime.episode import EpisodeSpec
 from contact_skills.runtime.execution import Execution, Outcome
+from contact_skills.runtime.sim_rig import SimRig, Trial
+from contact_skills.runtime.stiffness import FixedStiffness
 from contact_skills.runtime.task import Task, get_task
-from contact_skills.runtime.trials import Trial, start_trial
 
 __all__ = ["DEFAULT_N_BASIS", "DEFAULT_POLICY_PERIOD", "ContactSkillEnv", "SkillEnv",
            "action_to_stiffness",
@@ -421,7 +423,13 @@ class ContactSkillEnv(SkillEnv):
         self.trial_seed = int(seed)
         self.first_trial, self.trial_stride = int(first_trial), int(trial_stride)
         self.episode = 0  # episodes started since the last seed
-        self.trial: Trial | None = None
+        self.rig = SimRig(keep_record=False)
+        """Where the episodes run: each reset begins the next trial on it."""
+
+    @property
+    def trial(self) -> Trial | None:
+        """The running (or last) simulated trial."""
+        return self.rig.trial
 
     def _begin(self, seed: int | None, options: dict[str, Any] | None
                ) -> tuple[Execution, dict[str, Any]]:
@@ -438,14 +446,14 @@ class ContactSkillEnv(SkillEnv):
         if self.offset_range is not None:
             draw = np.random.default_rng(np.random.SeedSequence([self.trial_seed, trial, 1]))
             offset[1] += draw.uniform(*self.offset_range)
-        self.trial = start_trial(self.task, self.dmp, self.K0, seed=self.trial_seed, trial=trial,
-                                 offset=offset, nominal=self.nominal,
-                                 wrench_cutoff=self.wrench_cutoff)
-        return self.trial.execution, {"trial": trial, "seed": self.trial_seed,
+        spec = EpisodeSpec(self.task, self.dmp, FixedStiffness(self.K0), seed=self.trial_seed,
+                           trial=trial, offset=tuple(offset),
+                           options={"nominal": self.nominal, "wrench_cutoff": self.wrench_cutoff})
+        return self.rig.begin(spec), {"trial": trial, "seed": self.trial_seed,
                                       "offset": offset.tolist()}
 
     def _judge(self) -> dict[str, Any]:
         """The task's judgement of the trial."""
-        result = self.trial.result(keep_record=False)
+        result = self.rig.end()
         return dict(outcome=result.outcome, reason=result.reason, is_success=result.success,
                     trial=result.trial, **result.info)

@@ -75,6 +75,8 @@ class PolicyStiffness(StiffnessSource):
         Environment settings; default: those of the checkpoint's run (:func:`run_env_kwargs`).
     """
 
+    kind = "policy"
+
     def __init__(self, checkpoint: str | Path, *, deterministic: bool = True,
                  settings: dict[str, Any] | None = None) -> None:
         self.checkpoint = Path(checkpoint)
@@ -92,6 +94,13 @@ class PolicyStiffness(StiffnessSource):
         self.rate_limit = self.settings.get("rate_limit", "cycle")
         self.extra_observations = tuple(self.settings.get("extra_observations", ()))
         self._low, self._high = observation_bounds(self.extra_observations)
+
+    def description(self) -> dict[str, Any]:
+        """The checkpoint and how to act; the settings are its run's, read again with it (an
+        evaluation's own ``settings`` are kept too)."""
+        own = self.settings != run_env_kwargs(self.checkpoint)
+        return {"kind": self.kind, "checkpoint": str(self.checkpoint),
+                "deterministic": self.deterministic, **({"settings": self.settings} if own else {})}
 
     @property
     def label(self) -> str:

@@ -76,6 +76,8 @@ class ThresholdSchedule(StiffnessSource):
         is not finite and positive, or a period below 1.
     """
 
+    kind = "schedule"
+
     def __init__(self, free: ArrayLike, contact: ArrayLike, threshold: float,
                  period: int = 1) -> None:
         self.free = parse_stiffness(free)
@@ -113,6 +115,9 @@ class ThresholdSchedule(StiffnessSource):
         again (for stored search results and episode metadata)."""
         return {"free": self.free.tolist(), "contact": self.contact.tolist(),
                 "threshold": self.threshold, "period": self.period}
+
+    def description(self) -> dict[str, Any]:
+        return {"kind": self.kind, **self.params}
 
     @property
     def label(self) -> str:

@@ -1,16 +1,15 @@
-"""Run a task's trials: sample the variation, build the simulated robot, execute, judge.
+"""Run episodes: the one runner, for the simulation and a real robot alike.
 
-Each trial ``i`` of a run with seed ``s`` draws everything random (fixture placement, friction,
-start pose, sensor noise) from ``numpy.random.SeedSequence([s, i])``, so a trial's result depends
-only on ``(s, i)`` and the stiffness source: the same whatever the executor, the number of worker
-processes or the order they finish in, and a policy meets exactly the trials a fixed stiffness
-meets.
-
-:func:`run_trials` is the one runner (:func:`run_trial_sets` the same for several sets of
-trials in one batch): the ``execute`` and ``reproduce`` commands and policy evaluation all go
-through it, with a :class:`~contact_skills.runtime.stiffness.StiffnessSource`
-saying what sets the stiffness and an :class:`~contact_skills.runtime.executor.Executor` saying
-where the trials run.
+:func:`run_trial_sets` runs sets of trials (:class:`TrialSet`: a task, a DMP, a stiffness source,
+trial indices, a seed and the trial options) on a rig (:mod:`~contact_skills.runtime.rig`;
+default the simulation, :class:`~contact_skills.runtime.sim_rig.SimRig`) in one batch;
+:func:`run_trials` is one set. Each trial becomes an
+:class:`~contact_skills.runtime.episode.EpisodeSpec` here, where the run starts, and its
+:class:`~contact_skills.runtime.episode.TrialResult` carries it back. The ``execute`` and
+``reproduce`` commands, policy evaluation and the baselines' searches all go through it, with a
+:class:`~contact_skills.runtime.stiffness.StiffnessSource` saying what sets the stiffness and an
+:class:`~contact_skills.runtime.executor.Executor` saying where simulated trials run (a real
+robot runs its episodes here, one at a time).
 """
 
 from __future__ import annotations
@@ -18,174 +17,45 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike
 
-from contact_skills.control.filters import DEFAULT_WRENCH_CUTOFF
-from contact_skills.dmp import ContactDMP, Reference
+from contact_skills.dmp import ContactDMP
 from contact_skills.runtime.engines import executor_for
-from contact_skills.runtime.execution import EpisodeRecord, Execution, Outcome, TerminationRule
-from contact_skills.runtime.executor import Executor
+from contact_skills.runtime.episode import (
+    ERROR_IS_FAILURE,
+    EpisodeSpec,
+    TrialResult,
+    failure_label,
+)
+from contact_skills.runtime.executor import Executor, SerialExecutor
+from contact_skills.runtime.rig import Rig
+from contact_skills.runtime.sim_rig import SimRig, Trial, shifted, start_trial, trial_rng
 from contact_skills.runtime.stiffness import StiffnessSource
-from contact_skills.runtime.task import Task, TrialSample
-
-if TYPE_CHECKING:
-    from contact_skills.sim.physics import Physics
+from contact_skills.runtime.task import Task
 
 __all__ = ["ERROR_IS_FAILURE", "Trial", "TrialResult", "TrialSet", "compile_kernels",
            "failure_label", "run_trial", "run_trial_sets", "run_trials", "shifted", "start_trial",
            "trial_rng"]
 
-ERROR_IS_FAILURE = True
-"""Whether a trial that ended in a robot error fails, whatever the task's own criterion says (a
-declared knob, ``error_is_failure``). The paper labels every episode finished, terminated or
-error ("if an error such as joint discontinuity occurs and robot is stopped during moving, the
-status is labeled as error", Sec. V, reward -100) and says of 10,000 basis functions that they
-"can cause errors when used on the robot (joint acceleration discontinuity error)": its 50 % are
-those errors, so an error is a failure. ``False`` is the peg's depth criterion read alone, the
-earlier judge (the strip's own criterion already asks for a finished episode)."""
 
-
-def failure_label(outcome: str | None, reason: str | None, success: bool,
-                  verdict: str | None = None) -> str | None:
-    """The one failure vocabulary: ``None`` for a success, else ``"<outcome>: <why>"``, e.g.
-    ``"terminated: Fz"``, ``"error: cartesian_reflex"``, ``"finished: off strip"`` (the task's
-    ``verdict``; ``"task not done"`` when it gives none)."""
-    if success:
-        return None
-    if outcome == "finished":
-        return f"finished: {verdict or 'task not done'}"
-    return f"{outcome}: {reason}" if reason else str(outcome)
-
-
-@dataclass
-class TrialResult:
-    """One trial: its index and seed, the outcome, the task's verdict and the record.
-
-    ``info`` holds the task's measurements (:attr:`Judgement.measurements`), ``verdict`` the
-    task's reason for a failed task (:attr:`Judgement.reason`), ``cpu_seconds`` the CPU time
-    :func:`run_trial` took in the process that ran it (stored with the episode, so that a run
-    that reuses the trial can still count its cost; ``None`` when not measured).
-    """
-
-    trial: int
-    seed: int
-    outcome: str | None
-    reason: str | None
-    success: bool
-    info: dict[str, Any]
-    verdict: str | None = None
-    record: EpisodeRecord | None = field(default=None, repr=False)
-    cpu_seconds: float | None = None
-
-    @property
-    def failure(self) -> str | None:
-        """:func:`failure_label` of this result."""
-        return failure_label(self.outcome, self.reason, self.success, self.verdict)
-
-
-def trial_rng(seed: int, trial: int) -> np.random.Generator:
-    """The random source of trial ``trial`` of a run seeded ``seed``."""
-    return np.random.default_rng(np.random.SeedSequence([int(seed), int(trial)]))
-
-
-def shifted(reference: Reference, offset: ArrayLike) -> Reference:
-    """``reference`` with its positions moved by ``offset`` (3,) in the base frame: the paper's
-    shifted base coordinate system (Sec. VI-C)."""
-    off = np.asarray(offset, dtype=float).reshape(3)
-    return Reference(t=reference.t.copy(), positions=reference.positions + off,
-                     quaternions=reference.quaternions.copy(), wrenches=reference.wrenches.copy())
-
-
-@dataclass
-class Trial:
-    """A trial ready to execute: the task, this trial's sample, the simulated robot at the start
-    pose and the execution of the reference rolled out from it."""
-
-    task: Task
-    sample: TrialSample
-    seed: int
-    trial: int
-    robot: Any
-    execution: Execution
-    error_is_failure: bool = ERROR_IS_FAILURE
-
-    def result(self, keep_record: bool = True) -> TrialResult:
-        """The task's judgement of the execution so far, as a :class:`TrialResult`: a success
-        if the task says so and, with ``error_is_failure``, the episode did not end in a robot
-        error (:data:`ERROR_IS_FAILURE`). ``info`` carries the task's measurements, with
-        ``task_done``: the task's criterion however the episode ended (so an error after the
-        task was done is told from one before it). It is the judgement's success unless the
-        task measures ``task_done`` itself, as a task whose own success asks for a finished
-        episode must (the strip does)."""
-        record = self.execution.record()
-        verdict = self.task.judge(record, self.robot, self.sample)
-        errored = self.error_is_failure and record.outcome is Outcome.ERROR
-        return TrialResult(trial=self.trial, seed=self.seed,
-                           outcome=None if record.outcome is None else record.outcome.value,
-                           reason=record.reason, success=bool(verdict.success and not errored),
-                           info={"task_done": bool(verdict.success), **verdict.measurements},
-                           verdict=None if verdict.success else verdict.reason,
-                           record=record if keep_record else None)
-
-
-def start_trial(task: Task, dmp: ContactDMP, K0: ArrayLike, *, seed: int, trial: int,
-                offset: ArrayLike = (0.0, 0.0, 0.0), nominal: bool = False,
-                wrench_cutoff: float | None = DEFAULT_WRENCH_CUTOFF,
-                termination: TerminationRule | None = None,
-                robot_options: Mapping[str, Any] | None = None,
-                goal_offset: ArrayLike | None = None,
-                error_is_failure: bool = ERROR_IS_FAILURE,
-                physics: Physics | None = None) -> Trial:
-    """Sample trial ``(seed, trial)`` of ``task`` and make it ready to run at stiffness ``K0``.
-
-    The robot is placed at the task's start pose (plus the trial's start-pose error and the
-    offset) and the DMP is rolled out from where the robot actually is, so the reference begins
-    without a jump. ``nominal`` disables the variation (sensor noise stays, seeded). The task's
-    ``limits`` bound the stiffness; ``wrench_cutoff`` is the controller's wrench low-pass;
-    ``termination`` replaces the task's rule; ``robot_options`` are keyword arguments of the
-    simulated robot (its command path and sensor settings); ``goal_offset`` (3,) re-targets the
-    DMP to a measured goal (:meth:`~contact_skills.dmp.ContactDMP.retarget`: the robot starts
-    where the re-targeted movement starts). ``offset`` is the paper's shifted base frame: the
-    reference and the robot's start move, the fixture does not. ``error_is_failure``: see
-    :data:`ERROR_IS_FAILURE`. ``physics`` replaces the scene's numerical settings (sub-steps,
-    integrator, solver; :class:`~contact_skills.sim.physics.Physics`); ``None`` keeps the
-    task's.
-    """
-    from contact_skills.robot.limits import FCILimitChecker
-    from contact_skills.sim.mujoco_panda import SimulatedPanda
-
-    sample = task.sample_trial(trial_rng(seed, trial), nominal=nominal)
-    off = np.asarray(offset, dtype=float).reshape(3)
-    spec = task.build_spec(sample)
-    if physics is not None:
-        physics.apply(spec)
-    robot = SimulatedPanda(spec, seed=sample.seed,
-                           n_substeps=task.n_substeps if physics is None else physics.n_substeps,
-                           limit_checker=FCILimitChecker(),
-                           **dict(robot_options or {}))
-    p0, q0 = task.start_pose()
-    start_shift, goal = (np.zeros(3), None) if goal_offset is None else dmp.retarget(goal_offset)
-    state = robot.reset_to_pose(p0 + off + start_shift + np.asarray(sample.start_offset), q0)
-    reference = shifted(dmp.rollout(dt=robot.dt, start=(state.p - off, state.q.copy()),
-                                    goal=goal), off)
-    ex = Execution(robot, reference, K0, limits=task.limits, wrench_cutoff=wrench_cutoff,
-                   termination=task.termination if termination is None else termination)
-    return Trial(task=task, sample=sample, seed=int(seed), trial=int(trial), robot=robot,
-                 execution=ex, error_is_failure=bool(error_is_failure))
+def run_episode(rig: Rig, spec: EpisodeSpec) -> TrialResult:
+    """Begin ``spec`` on ``rig``, run it to its end under the spec's source, and judge it; with
+    the CPU time it took in this process (:attr:`TrialResult.cpu_seconds`)."""
+    t0 = time.process_time()
+    rig.begin(spec).run_with(spec.source)
+    return replace(rig.end(), cpu_seconds=time.process_time() - t0)
 
 
 def run_trial(task: Task, dmp: ContactDMP, source: StiffnessSource, *, seed: int, trial: int,
               keep_record: bool = True, **options: Any) -> TrialResult:
-    """Execute ``dmp`` once on trial ``(seed, trial)`` of ``task`` under ``source``
-    (:func:`start_trial` with ``options``, run to the end, judged by the task), with the CPU
-    time it took (:attr:`TrialResult.cpu_seconds`)."""
-    t0 = time.process_time()
-    t = start_trial(task, dmp, source.initial(task), seed=seed, trial=trial, **options)
-    t.execution.run_with(source)
-    return replace(t.result(keep_record), cpu_seconds=time.process_time() - t0)
+    """Execute ``dmp`` once on simulated trial ``(seed, trial)`` of ``task`` under ``source``
+    (``options``: :func:`~contact_skills.runtime.sim_rig.start_trial`'s), judged by the task."""
+    offset = options.pop("offset", (0.0, 0.0, 0.0))
+    spec = EpisodeSpec(task, dmp, source, seed=seed, trial=trial,
+                       offset=tuple(np.asarray(offset, dtype=float).reshape(3)), options=options)
+    return run_episode(SimRig(keep_record), spec)
 
 
 def compile_kernels(tasks: Iterable[Task]) -> None:
@@ -210,8 +80,9 @@ def compile_kernels(tasks: Iterable[Task]) -> None:
 @dataclass(frozen=True)
 class TrialSet:
     """Trials ``trials`` (indices) of ``task`` with ``dmp`` under ``source``, seeded ``seed``;
-    ``options`` go to :func:`start_trial` (see :func:`run_trials`). Several sets go to an
-    executor together through :func:`run_trial_sets`."""
+    ``options`` are the trials' options (``offset`` among them; see :func:`run_trials`);
+    ``dmp_id``, ``policy_id`` and ``condition`` go with each episode's spec, for the store.
+    Several sets go to an executor together through :func:`run_trial_sets`."""
 
     task: Task
     dmp: ContactDMP
@@ -219,6 +90,9 @@ class TrialSet:
     trials: tuple[int, ...]
     seed: int = 0
     options: Mapping[str, Any] = field(default_factory=dict)
+    dmp_id: int | None = None
+    policy_id: int | None = None
+    condition: str = ""
 
     def merged_options(self) -> dict[str, Any]:
         """``options`` over the source's own :meth:`~StiffnessSource.trial_options`; an option
@@ -231,73 +105,95 @@ class TrialSet:
             merged[key] = value
         return merged
 
+    def specs(self) -> list[EpisodeSpec]:
+        """One :class:`~contact_skills.runtime.episode.EpisodeSpec` per trial, in order."""
+        indices = [int(i) for i in self.trials]
+        if any(i < 0 for i in indices) or len(set(indices)) != len(indices):
+            raise ValueError(f"trial indices must be distinct and >= 0, got {indices}")
+        options = self.merged_options()
+        offset = tuple(np.asarray(options.pop("offset", (0.0, 0.0, 0.0)), float).reshape(3))
+        return [EpisodeSpec(self.task, self.dmp, self.source, seed=self.seed, trial=i,
+                            offset=offset, options=options, dmp_id=self.dmp_id,
+                            policy_id=self.policy_id, condition=self.condition)
+                for i in indices]
+
 
 @dataclass(frozen=True)
 class _Job:
     which: int
-    task: Task
-    dmp: ContactDMP
-    source: StiffnessSource
-    seed: int
-    trial: int
-    keep_record: bool
-    options: dict[str, Any]
+    rig: Rig
+    spec: EpisodeSpec
 
 
 def _run_job(job: _Job) -> tuple[int, TrialResult]:
-    return job.which, run_trial(job.task, job.dmp, job.source, seed=job.seed, trial=job.trial,
-                                keep_record=job.keep_record, **job.options)
+    """A job on a worker; the spec (its DMP can be megabytes) is not sent back: the caller
+    has it."""
+    return job.which, replace(run_episode(job.rig, job.spec), spec=None)
 
 
-def run_trial_sets(sets: Sequence[TrialSet], *, workers: int | Executor = 1,
-                   keep_records: bool = True,
+def run_trial_sets(sets: Sequence[TrialSet], *, rig: Rig | None = None,
+                   workers: int | Executor = 1, keep_records: bool = True,
                    on_result: Callable[[int, TrialResult], None] | None = None
                    ) -> list[list[TrialResult]]:
-    """The trials of every set of ``sets`` in one batch to the executor, so that many small sets
-    (one-trial cells of a sweep) keep every worker busy and none waits for the slowest trial of a
-    set before the next set starts.
+    """The trials of every set of ``sets`` in one batch, on ``rig`` (default: the simulation).
 
-    ``workers`` is a process count (1: this process) or an
+    Simulated trials go to the executor together, so that many small sets (one-trial cells of a
+    sweep) keep every worker busy and none waits for the slowest trial of a set before the next
+    set starts. ``workers`` is a process count (1: this process) or an
     :class:`~contact_skills.runtime.executor.Executor`. Jobs are submitted set by set, in order
-    (sets finish roughly in order). ``on_result(i, result)`` is called as each trial of set ``i``
+    (sets finish roughly in order). A rig that runs ``in_process`` (a real robot) runs them here,
+    in order, inside ``with rig``, and takes no workers. ``keep_records``: whether simulated
+    results keep their records. ``on_result(i, result)`` is called as each trial of set ``i``
     finishes; the returned lists (one per set) are sorted by trial. A trial's result depends only
-    on its set and ``(seed, trial)``, not on what else is in the batch.
+    on its spec, not on what else is in the batch.
     """
-    jobs = []
-    for which, s in enumerate(sets):
-        indices = [int(i) for i in s.trials]
-        if any(i < 0 for i in indices) or len(set(indices)) != len(indices):
-            raise ValueError(f"trial indices must be distinct and >= 0, got {indices}")
-        options = s.merged_options()
-        jobs += [_Job(which, s.task, s.dmp, s.source, int(s.seed), i, keep_records, options)
-                 for i in indices]
+    rig = SimRig(keep_records) if rig is None else rig
+    jobs = [_Job(which, rig, spec) for which, s in enumerate(sets) for spec in s.specs()]
     results: list[list[TrialResult]] = [[] for _ in sets]
-    with executor_for(workers) as executor:
-        for which, r in executor.imap_unordered(_run_job, jobs):
-            if on_result is not None:
-                on_result(which, r)
-            results[which].append(r)
+
+    def finished(which: int, r: TrialResult, spec: EpisodeSpec) -> None:
+        r = replace(r, spec=replace(spec, rig=rig.name))  # the spec it ran, on this rig
+        if on_result is not None:
+            on_result(which, r)
+        results[which].append(r)
+
+    if rig.in_process:
+        if not (workers == 1 or isinstance(workers, SerialExecutor)):
+            raise ValueError(f"{rig.name} runs its episodes here, one at a time: workers must "
+                             f"be 1, got {workers!r}")
+        with rig:  # type: ignore[attr-defined]  (an in-process rig is a context manager)
+            for job in jobs:
+                finished(job.which, run_episode(rig, job.spec), job.spec)
+    else:
+        by_key = {(job.which, job.spec.trial): job.spec for job in jobs}
+        with executor_for(workers) as executor:
+            for which, r in executor.imap_unordered(_run_job, jobs):
+                finished(which, r, by_key[which, r.trial])
     return [sorted(rs, key=lambda r: r.trial) for rs in results]
 
 
 def run_trials(task: Task, dmp: ContactDMP, source: StiffnessSource, trials: Iterable[int], *,
-               seed: int = 0, workers: int | Executor = 1, keep_records: bool = True,
+               seed: int = 0, rig: Rig | None = None, workers: int | Executor = 1,
+               keep_records: bool = True,
                on_result: Callable[[TrialResult], None] | None = None,
+               dmp_id: int | None = None, policy_id: int | None = None, condition: str = "",
                **options: Any) -> list[TrialResult]:
-    """Trials ``trials`` (indices) of ``task`` under ``source``; ``options`` go to
-    :func:`start_trial` (``offset``, ``wrench_cutoff``, ``nominal``, ``termination``,
-    ``robot_options``, ``error_is_failure``).
+    """Trials ``trials`` (indices) of ``task`` under ``source`` on ``rig`` (default: the
+    simulation); ``options`` are the trials' options (for the simulation
+    :func:`~contact_skills.runtime.sim_rig.start_trial`'s: ``offset``, ``wrench_cutoff``,
+    ``nominal``, ``termination``, ``robot_options``, ``error_is_failure``, ``physics``).
 
     ``workers`` is a process count (1: this process) or an
     :class:`~contact_skills.runtime.executor.Executor`. The source's own
     :meth:`~contact_skills.runtime.stiffness.StiffnessSource.trial_options` apply unless
     ``options`` sets them to the same value; a different one is an error. Results come back
     sorted by trial; ``on_result`` is called as each one finishes (for progress bars and storing
-    as you go, so an interrupted run keeps what it finished). One :class:`TrialSet` of
-    :func:`run_trial_sets`.
+    as you go, so an interrupted run keeps what it finished). ``dmp_id``, ``policy_id`` and
+    ``condition`` go with each result's spec. One :class:`TrialSet` of :func:`run_trial_sets`.
     """
-    trial_set = TrialSet(task, dmp, source, tuple(trials), int(seed), options)
-    (results,) = run_trial_sets([trial_set], workers=workers, keep_records=keep_records,
+    trial_set = TrialSet(task, dmp, source, tuple(trials), int(seed), options, dmp_id=dmp_id,
+                         policy_id=policy_id, condition=condition)
+    (results,) = run_trial_sets([trial_set], rig=rig, workers=workers, keep_records=keep_records,
                                 on_result=None if on_result is None
                                 else lambda _, r: on_result(r))
     return results

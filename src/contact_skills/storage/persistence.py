@@ -31,7 +31,7 @@ Compact episodes
 ----------------
 A reproduce stores thousands of episodes; at 1 kHz their records would be nearly all of the
 database. A simulated trial is deterministic in ``(seed, trial)`` and its stiffness source, so
-its full record can always be made again: by default (:func:`store_result`) a simulated episode
+its full record can always be made again: by default (:func:`save`) a simulated episode
 keeps only the cycles the report and a reader need, exactly as recorded (:func:`compact_cycles`):
 
 - every :data:`DECIMATION`-th cycle, for K(t), F_ext - F_d and the paths;
@@ -43,9 +43,9 @@ with ``cycle``, the index of each kept row in the full record. The row also keep
 ``n_cycles``, the SHA-256 of the full-rate float32 arrays (:func:`record_hash`) and, in
 ``regeneration``, the task parameters and trial options beyond its columns (task, DMP, seed,
 trial, fixed stiffness or policy checkpoint, offset). :func:`regenerate_record` re-runs the trial
-and verifies the hash. An episode from a real robot, or one whose trial options the caller does
-not give, cannot be re-run and is stored at full rate. Episodes stored before schema version 2
-are full rate; a re-run of one is verified against its own arrays.
+and verifies the hash. An episode from a real robot cannot be re-run and is stored at full
+rate. Episodes stored before schema version 2 are full rate; a re-run of one is verified against
+its own arrays.
 """
 
 from __future__ import annotations
@@ -66,8 +66,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from contact_skills.runtime.episode import SIMULATED, EpisodeSpec, TrialResult
 from contact_skills.runtime.execution import EpisodeRecord, Outcome
-from contact_skills.runtime.trials import TrialResult, start_trial
+from contact_skills.runtime.sim_rig import start_trial
 from contact_skills.storage.store import (
     Store,
     StoredEpisode,
@@ -81,7 +82,8 @@ if TYPE_CHECKING:
 
 __all__ = ["CONTACT_FORCE", "DECIMATION", "EVENT_WINDOW", "RECORD_DTYPE", "SIMULATED",
            "RegenerationError", "atomic_write", "compact_cycles", "load_dmp", "load_record",
-           "record_hash", "regenerate_record", "save_dmp", "store_result", "write_text"]
+           "record_hash", "regenerate_record", "save", "save_dmp",
+           "store_result", "stored_spec", "write_text"]
 
 
 def atomic_write(path: str | Path, write: Callable[[Path], None]) -> None:
@@ -121,10 +123,6 @@ def load_dmp(path: str | Path) -> ContactDMP:
 RECORD_DTYPE = np.float32
 """dtype of stored episode arrays (module docstring)."""
 
-SIMULATED = "simulated"
-"""The ``source`` of a simulated episode; any other source (e.g. a robot's serial number) is a
-real robot's, whose episodes cannot be re-run and are always stored at full rate."""
-
 DECIMATION = 50
 """A compact episode keeps every ``DECIMATION``-th cycle (20 Hz at 1 kHz): twice the policy's
 default rate (10 Hz), so every stiffness request of a SAC episode shows in K(t), and far above
@@ -145,6 +143,62 @@ class RegenerationError(RuntimeError):
     """A stored episode cannot be re-run, or its re-run differs from what was stored."""
 
 
+def save(store: Store, result: TrialResult, *, full_rate: bool | None = None,
+         marks: Iterable[int] = ()) -> int:
+    """Store one episode (one transaction) and return its id: everything it keeps of what ran
+    comes from the result's :class:`~contact_skills.runtime.episode.EpisodeSpec`.
+
+    The spec's ``dmp_id`` must name a DMP of ``store`` and, for a policy's episode, its
+    ``policy_id`` the checkpoint; its source's initial stiffness becomes the ``stiffness``
+    column (a threshold schedule's parameters go in the metadata too), its rig the
+    ``source``. ``full_rate``: keep every cycle (``True``) or the compact form (``False``,
+    module docstring); ``None``: compact when the episode can be regenerated (simulated).
+    ``marks``: cycles to keep at full rate (with :data:`EVENT_WINDOW` on each side) in a compact
+    episode, e.g. where a caller saw something worth a close look. An option that cannot be kept
+    faithfully is a ``ValueError`` here, not when the episode is regenerated.
+    """
+    spec = result.spec
+    if spec is None:
+        raise ValueError("a result without its EpisodeSpec cannot be stored: run it through "
+                         "run_trial_sets (or a rig), which attaches it")
+    if spec.dmp_id is None:
+        raise ValueError("the episode's DMP is not in the store: its spec has no dmp_id")
+    description = spec.source.description()
+    if description["kind"] == "policy" and spec.policy_id is None:
+        raise ValueError("a policy's episode needs its checkpoint's store id (spec.policy_id)")
+    off = np.asarray(spec.offset, dtype=float)
+    regenerable = spec.rig == SIMULATED
+    if full_rate is False and not regenerable:
+        raise ValueError(f"an episode that ran on {spec.rig} cannot be stored compact: nothing "
+                         "else can re-create the cycles it drops")
+    compact = regenerable if full_rate is None else not full_rate
+    metadata = {"condition": spec.condition, "info": result.info, "verdict": result.verdict,
+                "offset": off.tolist(), "n_basis": int(store.dmp_info(spec.dmp_id)["n_basis"]),
+                "source": spec.rig}
+    if description["kind"] == "schedule":
+        metadata["schedule"] = {k: v for k, v in description.items() if k != "kind"}
+    if result.cpu_seconds is not None:  # what the trial cost, for a run that reuses it
+        metadata["cpu_seconds"] = float(result.cpu_seconds)
+    regeneration = _regeneration(spec) if regenerable else None
+    arrays, digest, n_cycles = None, None, None
+    if result.record is not None:
+        arrays = {k: np.asarray(v).astype(RECORD_DTYPE) for k, v in result.record.arrays().items()}
+        digest, n_cycles = record_hash(arrays), len(result.record)
+        if compact:
+            cycles = compact_cycles(result.record, marks)
+            arrays = {"cycle": cycles.astype(np.uint32),
+                      **{k: v[cycles] for k, v in arrays.items()}}
+    stiffness = np.asarray(spec.source.initial(spec.task), dtype=float).reshape(6)
+    return store.add_episode(
+        dmp_id=spec.dmp_id, task=spec.task.name, trial=result.trial, outcome=result.outcome,
+        success=result.success, seed=result.seed, policy_id=spec.policy_id,
+        reason=result.reason or "", stiffness=[float(k) for k in stiffness],
+        offset=float(np.linalg.norm(off)), metadata=metadata, arrays=arrays,
+        full_rate=not (compact and arrays is not None), n_cycles=n_cycles, record_hash=digest,
+        regeneration=regeneration)
+
+
+# TRANSITION (issue 27): store_result and _old_regeneration go once every caller uses save().
 def store_result(store: Store, result: TrialResult, *, dmp_id: int, task: str | Task,
                  stiffness: ArrayLike, offset: ArrayLike, condition: str,
                  policy_id: int | None = None, options: Mapping[str, Any] | None = None,
@@ -202,7 +256,7 @@ def store_result(store: Store, result: TrialResult, *, dmp_id: int, task: str | 
         metadata["schedule"] = dict(schedule)
     if result.cpu_seconds is not None:  # what the trial cost, for a run that reuses it
         metadata["cpu_seconds"] = float(result.cpu_seconds)
-    regeneration = None if options is None else _regeneration(task, options, off)
+    regeneration = None if options is None else _old_regeneration(task, options, off)
     arrays, digest, n_cycles = None, None, None
     if result.record is not None:
         arrays = {k: np.asarray(v).astype(RECORD_DTYPE) for k, v in result.record.arrays().items()}
@@ -279,16 +333,16 @@ def regenerate_record(store: Store, episode_id: int) -> EpisodeRecord:
 
     Trials are deterministic in ``(seed, trial)`` and the stiffness source (fixed, the stored
     threshold schedule, or the checkpoint's policy), so the same task,
-    DMP, source and trial options give the same record bit for bit; the re-run goes through
-    :func:`~contact_skills.runtime.run_trials` like the original did. Its
+    DMP, source and trial options give the same record bit for bit; the re-run is the
+    episode's spec (:func:`stored_spec`) run again on the simulation, like the original. Its
     :data:`RECORD_DTYPE` arrays must match the stored ``record_hash`` (an episode stored before
     the hash was kept: its own full-rate arrays, re-run with the default trial options), else
     :class:`RegenerationError`: the code, the DMP, the checkpoint or the settings changed since.
     The record holds the simulation's own float64 values; ``meta`` is :func:`load_record`'s,
     with ``verified`` (what the run was checked against).
     """
-    from contact_skills.rl.policy import PolicyStiffness
-    from contact_skills.runtime import FixedStiffness, ThresholdSchedule, get_task, run_trials
+    from contact_skills.runtime.sim_rig import SimRig
+    from contact_skills.runtime.trials import run_episode
 
     ep = store.get_episode(episode_id, with_arrays=False)
     if ep.metadata.get("source", SIMULATED) != SIMULATED:
@@ -299,17 +353,7 @@ def regenerate_record(store: Store, episode_id: int) -> EpisodeRecord:
         against = "the stored arrays"
     else:
         expected, against = ep.record_hash, "the stored hash"
-    spec = ep.regeneration or {}
-    task = get_task(ep.task, _decode(spec.get("task_params")))
-    if ep.policy_id is not None:
-        source = PolicyStiffness(store.get_checkpoint(ep.policy_id)["path"])
-    elif "schedule" in ep.metadata:
-        source = ThresholdSchedule(**ep.metadata["schedule"])
-    else:
-        source = FixedStiffness(ep.stiffness)
-    options = _decode(spec.get("options")) or {}
-    (r,) = run_trials(task, store.get_dmp(ep.dmp_id), source, [ep.trial], seed=ep.seed,
-                      offset=ep.metadata["offset"], **options)
+    r = run_episode(SimRig(), stored_spec(store, ep))
     got = record_hash(r.record.arrays())
     if got != expected:
         raise RegenerationError(
@@ -318,6 +362,31 @@ def regenerate_record(store: Store, episode_id: int) -> EpisodeRecord:
             "settings changed since it was stored)")
     meta = {**_meta(ep, np.arange(len(r.record))), "full_rate": True, "verified": against}
     return replace(r.record, meta=meta)
+
+
+def stored_spec(store: Store, ep: StoredEpisode) -> EpisodeSpec:
+    """The :class:`~contact_skills.runtime.episode.EpisodeSpec` the stored episode ``ep`` ran:
+    its task and parameters, DMP, stiffness source (the checkpoint's policy, the stored
+    threshold schedule or the fixed stiffness, by
+    :func:`~contact_skills.runtime.stiffness.stiffness_source`), seed, trial, offset and trial
+    options (the source's own, such as a policy's wrench low-pass, merged in as when it ran)."""
+    from contact_skills.runtime.stiffness import stiffness_source
+    from contact_skills.runtime.task import get_task
+    from contact_skills.runtime.trials import TrialSet
+
+    kept = ep.regeneration or {}
+    task = get_task(ep.task, _decode(kept.get("task_params")))
+    if ep.policy_id is not None:
+        described = {"kind": "policy", "checkpoint": store.get_checkpoint(ep.policy_id)["path"]}
+    elif "schedule" in ep.metadata:
+        described = {"kind": "schedule", **ep.metadata["schedule"]}
+    else:
+        described = {"kind": "fixed", "K": ep.stiffness}
+    options = {**(_decode(kept.get("options")) or {}), "offset": ep.metadata["offset"]}
+    (spec,) = TrialSet(task, store.get_dmp(ep.dmp_id), stiffness_source(described), (ep.trial,),
+                       ep.seed, options, dmp_id=ep.dmp_id, policy_id=ep.policy_id,
+                       condition=ep.metadata.get("condition", "")).specs()
+    return spec
 
 
 def _meta(ep: StoredEpisode, cycles: NDArray[np.int64]) -> dict[str, Any]:
@@ -341,7 +410,21 @@ _TRIAL_OPTIONS = frozenset(
 """Keyword arguments a trial runs with (:func:`~contact_skills.runtime.start_trial`'s)."""
 
 
-def _regeneration(task: str | Task, options: Mapping[str, Any], offset: NDArray[np.float64]
+def _regeneration(spec: EpisodeSpec) -> dict[str, Any]:
+    """The settings :func:`regenerate_record` needs beyond the episode's columns (the task's
+    parameters and the trial options), checked to decode to exactly what ran."""
+    unknown = set(spec.options) - _TRIAL_OPTIONS
+    if unknown:
+        raise ValueError(f"unknown trial options {', '.join(sorted(unknown))}; a trial takes "
+                         f"{', '.join(sorted(_TRIAL_OPTIONS - {'offset'}))}")
+    kept = {"options": dict(spec.options), "task_params": spec.task.params}
+    encoded = {k: _encode(v, k) for k, v in kept.items()}
+    if _decode(json.loads(json.dumps(encoded))) != kept:
+        raise ValueError(f"the trial settings {kept!r} do not survive being stored")
+    return encoded
+
+
+def _old_regeneration(task: str | Task, options: Mapping[str, Any], offset: NDArray[np.float64]
                   ) -> dict[str, Any]:
     """The settings :func:`regenerate_record` needs beyond the episode's columns, checked to
     decode to exactly what was given."""
@@ -360,50 +443,14 @@ def _regeneration(task: str | Task, options: Mapping[str, Any], offset: NDArray[
 
 
 RENAMED_MODULES = {
-    "contact_skills._kernels": "contact_skills.core.kernels",
-    "contact_skills.baselines": "contact_skills.experiments.baselines",
-    "contact_skills.check": "contact_skills.runtime.check",
-    "contact_skills.convergence": "contact_skills.experiments.convergence",
-    "contact_skills.cost": "contact_skills.experiments.cost",
-    "contact_skills.demonstration": "contact_skills.core.demonstration",
-    "contact_skills.demos": "contact_skills.tasks.demos",
-    "contact_skills.doctor": "contact_skills.hardware.doctor",
-    "contact_skills.examples": "contact_skills.core.examples",
-    "contact_skills.experiments": "contact_skills.experiments.pipeline",
-    "contact_skills.hardware": "contact_skills.hardware.episodes",
-    "contact_skills.hardware_training": "contact_skills.hardware.training",
-    "contact_skills.interruption": "contact_skills.core.interruption",
-    "contact_skills.knobs": "contact_skills.experiments.knobs",
-    "contact_skills.persistence": "contact_skills.storage.persistence",
-    "contact_skills.plots": "contact_skills.experiments.plots",
-    "contact_skills.profiles": "contact_skills.core.profiles",
-    "contact_skills.provenance": "contact_skills.core.provenance",
-    "contact_skills.recording": "contact_skills.hardware.recording",
-    "contact_skills.report": "contact_skills.experiments.report",
-    "contact_skills.robot.dynamics": "contact_skills.sim.dynamics",
-    "contact_skills.robot.franka": "contact_skills.franka.base",
-    "contact_skills.robot.franka_backend": "contact_skills.franka.backend",
-    "contact_skills.robot.franka_fr3": "contact_skills.franka.fr3",
-    "contact_skills.robot.franka_host": "contact_skills.franka.host",
-    "contact_skills.robot.franka_panda": "contact_skills.franka.panda",
-    "contact_skills.robot.franka_sim": "contact_skills.sim.franka_sim",
     "contact_skills.robot.ft_sensor": "contact_skills.sim.ft_sensor",
-    "contact_skills.robot.guiding": "contact_skills.franka.guiding",
-    "contact_skills.robot.mujoco_panda": "contact_skills.sim.mujoco_panda",
-    "contact_skills.robot.panda": "contact_skills.sim.panda",
     "contact_skills.robot.physics": "contact_skills.sim.physics",
-    "contact_skills.robot.rdt": "contact_skills.franka.rdt",
-    "contact_skills.robot.rdt_server": "contact_skills.franka.rdt_server",
-    "contact_skills.robot.replay": "contact_skills.sim.replay",
-    "contact_skills.robot.wrench_calibration": "contact_skills.franka.wrench_calibration",
-    "contact_skills.robot.wrench_source": "contact_skills.franka.wrench_source",
-    "contact_skills.spatial": "contact_skills.core.spatial",
-    "contact_skills.store": "contact_skills.storage.store",
-    "contact_skills.studies": "contact_skills.experiments.studies",
 }
-"""Where the modules of a store written before the package re-housing (issue 27) live now: a
-stored setting names its dataclass by module path, and decoding it maps the old path to the new
-one, so an older store regenerates its episodes unchanged (no table of the store changes)."""
+"""Where the modules of the dataclasses a trial's options can hold (the sensor model
+:class:`~contact_skills.sim.ft_sensor.Axia80` and :class:`~contact_skills.sim.physics.Physics`;
+a task's parameters and the termination rule did not move) lived before the package re-housing
+(issue 27): a stored setting names its dataclass by module path, and decoding maps the old path
+to the new one, so an older store regenerates its episodes unchanged (no table changes)."""
 
 
 def _encode(value: Any, where: str) -> Any:
