@@ -565,7 +565,7 @@ def test_ctrl_c_during_a_simulated_execute_says_what_was_stored(db, monkeypatch)
 
 
 @pytest.mark.parametrize("command, target, words", [
-    (["reproduce", "--quick", "--out", "OUT"], "contact_skills.experiments.pipeline.reproduce",
+    (["reproduce", "--quick", "--out", "OUT"], "contact_skills.experiments.reproduce",
      "the same command resumes from them"),
     (["train", "--task", "adhesive-strip", "--steps", "10"], "contact_skills.rl.train.train",
      "'contact-skills train --resume RUN' continues one"),
@@ -595,7 +595,7 @@ def test_ctrl_c_during_a_long_simulated_command_says_how_to_go_on(db, tmp_path, 
 def test_reproduce_s_sac_peg_flag_sets_the_peg_training(db, tmp_path, monkeypatch, flags, peg):
     """--sac-peg / --no-sac-peg override the mode's choice (full mode trains SAC on the peg,
     paper and quick mode do not); the settings reach the run."""
-    import contact_skills.experiments.pipeline as experiments
+    import contact_skills.experiments as experiments
 
     seen = {}
 
@@ -612,7 +612,7 @@ def test_reproduce_s_sac_peg_flag_sets_the_peg_training(db, tmp_path, monkeypatc
 
 def test_reproduce_s_concurrent_trainings_reach_the_run_and_must_be_positive(db, tmp_path,
                                                                             monkeypatch):
-    import contact_skills.experiments.pipeline as experiments
+    import contact_skills.experiments as experiments
 
     seen = {}
     monkeypatch.setattr(experiments, "reproduce",

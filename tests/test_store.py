@@ -416,8 +416,8 @@ def test_find_demonstration_and_dmp(db):
 
 
 def test_cli_and_store_default_database_agree():
-    from contact_skills.cli import app as cli
-    assert cli.DEFAULT_DB == store_mod.DEFAULT_DB
+    from contact_skills.cli.common import DEFAULT_DB
+    assert DEFAULT_DB == store_mod.DEFAULT_DB
 
 
 def test_grouped_writes_are_all_or_nothing(db):

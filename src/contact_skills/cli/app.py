@@ -4,24 +4,53 @@ Every command takes ``--db PATH`` (default ``./contact-skills.db``) and ``--json
 on stdout; a command that creates a record reports its ``"id"``). Errors exit non-zero with one
 line on stderr and leave the database unchanged; set ``CONTACT_SKILLS_DEBUG=1`` for a traceback.
 
-Heavy modules (numpy, the store, DMPs, later MuJoCo and torch) are imported inside the commands,
-so that ``--help`` and unrelated commands stay fast.
+What the commands share (options, output, errors, progress bars, the parsers and the robot
+settings) is in :mod:`contact_skills.cli.common`, the stage bars in
+:mod:`contact_skills.cli.stage_bars`. Heavy modules (numpy, the store, DMPs, later MuJoCo and
+torch) are imported inside the commands, so that ``--help`` and unrelated commands stay fast.
 """
 
 from __future__ import annotations
 
 import contextlib
-import json
 import math
-import os
 import sys
 import time
-from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
-from typer.core import TyperGroup
+
+from contact_skills.cli.common import (
+    DEFAULT_DB,
+    Db,
+    Engine,
+    Group,
+    Json,
+    RayAddress,
+    WithForce,
+    WithFt,
+    WithMaxForce,
+    WithRealtime,
+    WithRobot,
+    WithTcp,
+    WithWorkspace,
+    ctrl_c,
+    emit,
+    error,
+    executor_from_options,
+    interrupted,
+    open_store,
+    parse_seeds,
+    parse_stiffness,
+    parse_vector,
+    progress_bar,
+    table,
+    when,
+)
+from contact_skills.cli.robot import robot_app
+from contact_skills.cli.stage_bars import StageBars
+from contact_skills.cli.study import study_app
 
 if TYPE_CHECKING:
     from contact_skills.core.demonstration import Demonstration
@@ -29,53 +58,10 @@ if TYPE_CHECKING:
 
 __all__ = ["app"]
 
-# the same as contact_skills.storage.store.DEFAULT_DB (a test pins it)
-DEFAULT_DB = Path("contact-skills.db")
 EXAMPLE_BASIS = (100, 1_000, 10_000)
 
-
-def _error(message: str) -> None:
-    print("error: " + " ".join(str(message).split()), file=sys.stderr)
-
-
-class _Group(TyperGroup):
-    """Runs a command and turns every failure into one line on stderr and a non-zero exit."""
-
-    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
-        try:
-            rv = super().main(args=args, prog_name=prog_name, complete_var=complete_var,
-                              standalone_mode=False, **extra)
-            code = rv if isinstance(rv, int) else 0
-        except typer.Abort:
-            _error("aborted")
-            code = 1
-        except Exception as e:
-            if hasattr(e, "format_message") and hasattr(e, "exit_code"):
-                # a (click or typer-vendored click) usage error: bad option, missing argument, ...
-                ctx = getattr(e, "ctx", None)
-                hint = f" (see '{ctx.command_path} --help')" if ctx is not None else ""
-                _error(e.format_message() + hint)
-                return self._exit(e.exit_code, standalone_mode)
-            if os.environ.get("CONTACT_SKILLS_DEBUG"):
-                raise
-            expected = isinstance(e, (ValueError, OSError)) or (
-                isinstance(e, LookupError) and not isinstance(e, KeyError)) or (
-                type(e).__module__.startswith("contact_skills"))
-            _error(str(e) if expected else
-                   f"internal error ({type(e).__name__}: {e}); "
-                   "set CONTACT_SKILLS_DEBUG=1 for the traceback")
-            code = 1
-        return self._exit(code, standalone_mode)
-
-    @staticmethod
-    def _exit(code: int, standalone_mode: bool) -> int:
-        if standalone_mode:
-            sys.exit(code)
-        return code
-
-
 app = typer.Typer(
-    cls=_Group,
+    cls=Group,
     name="contact-skills",
     help="One-shot contact DMPs with impedance adapted by reinforcement learning.",
     no_args_is_help=True,
@@ -83,74 +69,6 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
     rich_markup_mode="markdown",
 )
-
-Db = Annotated[Path, typer.Option("--db", help="SQLite database file.", dir_okay=False)]
-Json = Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")]
-Engine = Annotated[str, typer.Option(
-    "--executor", help="Where the work runs: 'processes' (--workers processes on this machine) "
-    "or 'ray' (Ray tasks, on a local Ray instance of --workers CPUs or on the cluster at "
-    "--ray-address; needs the ray extra: pip install -e \".[ray]\"). Results do not depend on "
-    "it.")]
-RayAddress = Annotated[str | None, typer.Option(
-    "--ray-address", metavar="ADDRESS", help="With --executor ray: the running cluster to use "
-    "(HOST:PORT of its head, from 'ray start --head'); default: start Ray on this machine.")]
-
-RobotOpt = Annotated[str | None, typer.Option(
-    "--robot", help="Run on a real robot instead of the simulation: fr3:IP or panda:IP "
-    "(see 'Run it on your robot' in the README).")]
-FtOpt = Annotated[str | None, typer.Option(
-    "--ft", help="With --robot: the wrench source, netft:IP[:PORT][,cpf=N,cpt=N] (a flange "
-    "sensor over RDT) or robot (the robot's own estimate).")]
-TcpOpt = Annotated[str | None, typer.Option(
-    "--tcp", help="With --robot: the TCP in the flange frame 'x,y,z' m.")]
-WorkspaceOpt = Annotated[str | None, typer.Option(
-    "--workspace", help="With --robot: the box the TCP must stay in, "
-    "'xmin,ymin,zmin,xmax,ymax,zmax' m (base frame).")]
-MaxForceOpt = Annotated[float | None, typer.Option(
-    "--max-force", help="With --robot: the force (N) on the tool that stops the arm.")]
-ForceOpt = Annotated[bool, typer.Option(
-    "--force", help="With --robot: run even if the pre-flight check predicts a violation "
-    "or the arm is far from the demonstrated start.")]
-RealtimeOpt = Annotated[bool, typer.Option(
-    "--realtime/--no-realtime", help="With --robot: require a real-time kernel (libfranka's "
-    "default); --no-realtime for a simulator such as franka-sim.")]
-
-
-def _emit(as_json: bool, obj: dict[str, Any], render) -> None:
-    if as_json:
-        typer.echo(json.dumps(obj, allow_nan=True))
-    else:
-        from rich.console import Console
-
-        render(Console())
-
-
-def _table(title: str, columns: list[str], rows: list[list[Any]]):
-    from rich.markup import escape
-    from rich.table import Table
-
-    table = Table(title=escape(title), title_justify="left")
-    for c in columns:
-        table.add_column(escape(c), no_wrap=c in ("task", "created"), justify="left" if c in (
-            "task", "source", "notes", "created", "name", "value", "column", "shape", "dtype",
-            "outcome")
-            else "right")
-    for r in rows:
-        table.add_row(*(escape(_cell(v)) for v in r))
-    return table
-
-
-def _cell(v: Any) -> str:
-    if v is None:
-        return ""
-    return json.dumps(v) if isinstance(v, (dict, list)) else str(v)
-
-
-def _when(created: str) -> str:
-    return created[:16].replace("T", " ")  # ISO 8601 UTC -> "2026-01-31 12:34"
-
-
-# --- shared code paths -------------------------------------------------------------------------
 
 
 def _read_csv(path: Path, task: str, sample_rate: float | None, **kw: Any) -> Demonstration:
@@ -177,7 +95,7 @@ def _fit(demo: Demonstration, n_basis: int) -> tuple[Any, dict[str, Any]]:
 
 
 def _fit_table(title: str, fits: list[dict[str, Any]]):
-    return _table(
+    return table(
         title,
         ["DMP", "basis", "pos RMSE [mm]", "ori RMSE [deg]", "F RMSE [N]", "M RMSE [Nm]",
          "fit [s]"],
@@ -185,29 +103,6 @@ def _fit_table(title: str, fits: list[dict[str, Any]]):
           f"{math.degrees(f['orientation_rmse']):.3g}", f"{f['force_rmse']:.3g}",
           f"{f['torque_rmse']:.3g}", f"{f['fit_seconds']:.2f}"] for f in fits],
     )
-
-
-def _executor(engine: str, workers: int, address: str | None):
-    """The executor of ``--executor``/``--workers``/``--ray-address`` (a context manager: a
-    local Ray instance stops at its end), checked before any work."""
-    from contact_skills.runtime.engines import ENGINES, make_executor
-
-    if engine not in ENGINES:
-        raise typer.BadParameter(f"{engine!r} is not one of {', '.join(ENGINES)}",
-                                 param_hint="'--executor'")
-    if address is not None and engine != "ray":
-        raise typer.BadParameter("a cluster address needs --executor ray",
-                                 param_hint="'--ray-address'")
-    return make_executor(workers, engine=engine, address=address)
-
-
-def _open(db: Path, *, create: bool = False) -> Store:
-    from contact_skills.storage.store import Store
-
-    return Store(db, create=create)
-
-
-# --- commands ----------------------------------------------------------------------------------
 
 
 @app.command("import")
@@ -222,13 +117,13 @@ def import_(
 ) -> None:
     """Validate a demonstration CSV and store it."""
     demo = _read_csv(file, task, sample_rate)  # before touching the database
-    with _open(db, create=True) as store:
+    with open_store(db, create=True) as store:
         demo_id = store.add_demonstration(demo)
     out = {"id": demo_id, "file": str(file), **_demo_summary(demo)}
     message = (f"imported {file} as demonstration {demo_id}: {len(demo)} samples, "
                f"{demo.duration:.3f} s at {demo.sample_rate:g} Hz, task {demo.task}"
                + (" (resampled to a uniform grid)" if demo.meta.get("resampled") else ""))
-    _emit(as_json, out, lambda c: c.print(message, markup=False, highlight=False))
+    emit(as_json, out, lambda c: c.print(message, markup=False, highlight=False))
 
 
 @app.command()
@@ -281,7 +176,7 @@ def record(
         raise typer.BadParameter("no terminal to start and stop from: give a duration",
                                  param_hint="'--duration'")
     target, sensor = hw.parse_robot(robot), hw.parse_ft(ft)
-    tcp_pos = tuple(_parse_vector(tcp, "'--tcp'"))
+    tcp_pos = tuple(parse_vector(tcp, "'--tcp'"))
     box = None if workspace is None else [float(v) for v in workspace.split(",")]
     guard = hw.workspace_guard(box, max_force)
     if not db.resolve().parent.is_dir():  # found now, not after the demonstration
@@ -294,7 +189,7 @@ def record(
         result = rec.record(arm, task, duration=duration, keyboard=keyboard, readout=readout,
                             notes=notes, meta=meta)
     if result.stopped_by == "interrupt":
-        _error("interrupted: the arm was braked to rest; nothing stored")
+        error("interrupted: the arm was braked to rest; nothing stored")
         raise typer.Exit(130)
     if result.error is not None:
         raise rec.RecordingError(f"the robot stopped ({result.error}: {result.error_message}); "
@@ -302,14 +197,14 @@ def record(
     if result.demonstration is None:
         raise rec.RecordingError("stopped before the recording started; nothing stored")
     demo = result.demonstration
-    with _open(db, create=True) as store:
+    with open_store(db, create=True) as store:
         demo_id = store.add_demonstration(demo)
     out = {"id": demo_id, **_demo_summary(demo)}
     message = (f"recorded demonstration {demo_id} of {task} on {robot}: {len(demo)} samples, "
                f"{demo.duration:.3f} s at {demo.sample_rate:g} Hz; "
                f"{result.timing.get('late_cycles', 0):.0f} late and "
                f"{result.timing.get('lost_cycles', 0):.0f} lost cycles")
-    _emit(as_json, out, lambda c: c.print(message, markup=False, highlight=False))
+    emit(as_json, out, lambda c: c.print(message, markup=False, highlight=False))
 
 
 @app.command()
@@ -320,33 +215,33 @@ def fit(
     as_json: Json = False,
 ) -> None:
     """Fit a contact DMP (pose and wrench) to a stored demonstration and store it."""
-    with _open(db) as store:
+    with open_store(db) as store:
         d = store.get_demonstration(demo)
         dmp, result = _fit(d, basis)
         dmp_id = store.add_dmp(dmp, demo)
     out = {"id": dmp_id, "demo_id": demo, **result}
-    _emit(as_json, out, lambda c: c.print(_fit_table(f"DMP {dmp_id} of demonstration {demo}",
-                                                     [out])))
+    emit(as_json, out, lambda c: c.print(_fit_table(f"DMP {dmp_id} of demonstration {demo}",
+                                                    [out])))
 
 
 @app.command("list")
 def list_(db: Db = DEFAULT_DB, as_json: Json = False) -> None:
     """List stored demonstrations and DMPs."""
-    with _open(db) as store:
+    with open_store(db) as store:
         demos, dmps = store.list_demonstrations(), store.list_dmps()
 
     def render(c) -> None:
-        c.print(_table("Demonstrations", ["id", "task", "source", "samples", "duration [s]",
-                                          "rate [Hz]", "DMPs", "created"],
-                       [[d["id"], d["task"], d["source"], d["n_samples"], f"{d['duration']:.3f}",
-                         f"{d['sample_rate']:g}", d["n_dmps"], _when(d["created"])]
-                        for d in demos]))
-        c.print(_table("DMPs", ["id", "demonstration", "task", "basis functions", "size [kB]",
-                                "created"],
-                       [[m["id"], m["demo_id"], m["task"], f"{m['n_basis']:,}",
-                         f"{m['weights_bytes'] / 1e3:.1f}", _when(m["created"])] for m in dmps]))
+        c.print(table("Demonstrations", ["id", "task", "source", "samples", "duration [s]",
+                                         "rate [Hz]", "DMPs", "created"],
+                      [[d["id"], d["task"], d["source"], d["n_samples"], f"{d['duration']:.3f}",
+                        f"{d['sample_rate']:g}", d["n_dmps"], when(d["created"])]
+                       for d in demos]))
+        c.print(table("DMPs", ["id", "demonstration", "task", "basis functions", "size [kB]",
+                               "created"],
+                      [[m["id"], m["demo_id"], m["task"], f"{m['n_basis']:,}",
+                        f"{m['weights_bytes'] / 1e3:.1f}", when(m["created"])] for m in dmps]))
 
-    _emit(as_json, {"demonstrations": demos, "dmps": dmps}, render)
+    emit(as_json, {"demonstrations": demos, "dmps": dmps}, render)
 
 
 @app.command()
@@ -369,17 +264,17 @@ def show(
     if full and episode is None:
         raise typer.BadParameter("--full re-runs an episode; give --episode ID",
                                  param_hint="'--full'")
-    with _open(db) as store:
+    with open_store(db) as store:
         if episode is not None:
             out = _episode_summary(store, episode, full)
-            _emit(as_json, out, lambda c: _render_episode(c, out))
+            emit(as_json, out, lambda c: _render_episode(c, out))
             return
         if dmp is not None:
             info = store.dmp_info(dmp)
             _, arrays = store.get_dmp_arrays(dmp)
             info["arrays"] = {k: {"shape": list(v.shape), "dtype": str(v.dtype)}
                               for k, v in arrays.items()}
-            _emit(as_json, info, lambda c: _render_dmp(c, info))
+            emit(as_json, info, lambda c: _render_dmp(c, info))
             return
         demo = store.get_demonstration(demo_id)
         row = next(r for r in store.list_demonstrations() if r["id"] == demo_id)
@@ -394,13 +289,13 @@ def show(
            "n_dmps": row["n_dmps"], "channels": channels}
 
     def render(c) -> None:
-        c.print(_table(f"Demonstration {demo_id}", ["name", "value"],
-                       [[k, v] for k, v in out.items() if k not in ("channels", "id")]))
-        c.print(_table("Channels", ["column", "min", "max", "mean"],
-                       [[k, f"{v['min']:.6g}", f"{v['max']:.6g}", f"{v['mean']:.6g}"]
-                        for k, v in channels.items()]))
+        c.print(table(f"Demonstration {demo_id}", ["name", "value"],
+                      [[k, v] for k, v in out.items() if k not in ("channels", "id")]))
+        c.print(table("Channels", ["column", "min", "max", "mean"],
+                      [[k, f"{v['min']:.6g}", f"{v['max']:.6g}", f"{v['mean']:.6g}"]
+                       for k, v in channels.items()]))
 
-    _emit(as_json, out, render)
+    emit(as_json, out, render)
 
 
 def _episode_summary(store: Store, episode_id: int, full: bool) -> dict[str, Any]:
@@ -426,21 +321,21 @@ def _episode_summary(store: Store, episode_id: int, full: bool) -> dict[str, Any
 
 
 def _render_episode(c, out: dict[str, Any]) -> None:
-    c.print(_table(f"Episode {out['id']}", ["name", "value"],
-                   [[k, v] for k, v in out.items() if k not in ("id", "verified")]))
+    c.print(table(f"Episode {out['id']}", ["name", "value"],
+                  [[k, v] for k, v in out.items() if k not in ("id", "verified")]))
     if "verified" in out:
         c.print(f"full {out['cycles']}-cycle record regenerated and verified against "
                 f"{out['verified']}", markup=False, highlight=False)
 
 
 def _render_dmp(c, info: dict[str, Any]) -> None:
-    c.print(_table(f"DMP {info['id']}", ["name", "value"],
-                   [["demonstration", info["demo_id"]], ["task", info["task"]],
-                    ["basis functions", f"{info['n_basis']:,}"], ["created", info["created"]],
-                    *[[f"params.{k}", v] for k, v in info["params"].items()]]))
-    c.print(_table("Arrays", ["name", "shape", "dtype"],
-                   [[k, "x".join(map(str, v["shape"])) or "scalar", v["dtype"]]
-                    for k, v in info["arrays"].items()]))
+    c.print(table(f"DMP {info['id']}", ["name", "value"],
+                  [["demonstration", info["demo_id"]], ["task", info["task"]],
+                   ["basis functions", f"{info['n_basis']:,}"], ["created", info["created"]],
+                   *[[f"params.{k}", v] for k, v in info["params"].items()]]))
+    c.print(table("Arrays", ["name", "shape", "dtype"],
+                  [[k, "x".join(map(str, v["shape"])) or "scalar", v["dtype"]]
+                   for k, v in info["arrays"].items()]))
 
 
 @app.command()
@@ -472,7 +367,7 @@ def plot(
     that never does stays unshifted."""
     from contact_skills.experiments.plots import first_contact, plot_episodes
 
-    ids = list(episode or []) + (_parse_seeds(episodes, "'--episodes'") if episodes else [])
+    ids = list(episode or []) + (parse_seeds(episodes, "'--episodes'") if episodes else [])
     if not ids:
         raise typer.BadParameter("give --episode ID (repeatable) or --episodes ID,ID,...",
                                  param_hint="'--episode'")
@@ -481,7 +376,7 @@ def plot(
         raise typer.BadParameter(f"episode {', '.join(map(str, twice))} given twice",
                                  param_hint="'--episode'")
     path = out or Path(f"episode-{'-'.join(map(str, ids))}.png")
-    with _open(db) as store:
+    with open_store(db) as store:
         references: dict[int, Any] = {}
         series = {_episode_label(store, i): _episode_series(store, i, full, references)
                   for i in ids}
@@ -491,7 +386,7 @@ def plot(
         {"id": i, "samples": len(r), "first_contact": None if k is None else float(r.t[k])}
         for i, (r, _), k in zip(ids, series.values(), contacts, strict=True)],
         "aligned": len(ids) > 1 if align is None else align}
-    _emit(as_json, result, lambda c: typer.echo(str(path)))
+    emit(as_json, result, lambda c: typer.echo(str(path)))
 
 
 def _episode_label(store: Store, episode_id: int) -> str:
@@ -560,7 +455,7 @@ def example(
             fitted.append(_fit(demo, n))
             progress.advance(job)
     # Written only once everything has worked, in one transaction: an error leaves no trace.
-    with _open(db, create=True) as store, store.transaction():
+    with open_store(db, create=True) as store, store.transaction():
         demo_id = store.add_demonstration(demo)
         fits = [{"id": store.add_dmp(dmp, demo_id), **result} for dmp, result in fitted]
     out = {"id": demo_id, "demo_id": demo_id, "db": str(db), **_demo_summary(demo),
@@ -572,45 +467,7 @@ def example(
                 highlight=False)
         c.print(_fit_table("DMP fit against the demonstration", fits))
 
-    _emit(as_json, out, render)
-
-
-def _eta(task) -> str:
-    """Time left at the mean rate since the bar started, counting only the work done since
-    (a bar's ``reused`` field: what was already done, e.g. trials reused from the store); none
-    for a bar with ``eta=False``. Rich's own estimate needs two updates within 30 s and follows
-    the bursts in which parallel workers finish; a trial of minutes gets no estimate from it."""
-    if (task.total is None or task.finished or not task.elapsed
-            or not task.fields.get("eta", True)):
-        return ""
-    done = task.completed - task.fields.get("reused", 0)
-    if done <= 0:
-        return "ETA -:--:--"
-    left = round(task.elapsed * (task.total - task.completed) / done)
-    return f"ETA {left // 3600}:{left // 60 % 60:02d}:{left % 60:02d}"
-
-
-def _progress(disable: bool):
-    """A rich progress bar on stderr with done / total, elapsed time and :func:`_eta` (off for
-    --json and when stderr is not a terminal)."""
-    from rich.console import Console
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        ProgressColumn,
-        TextColumn,
-        TimeElapsedColumn,
-    )
-    from rich.text import Text
-
-    class ETA(ProgressColumn):
-        def render(self, task) -> Text:
-            return Text(_eta(task), style="progress.remaining")
-
-    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                    TimeElapsedColumn(), ETA(), console=Console(stderr=True), transient=True,
-                    disable=disable or not sys.stderr.isatty())
+    emit(as_json, out, render)
 
 
 @app.command("demo")
@@ -629,49 +486,17 @@ def demo_(
     from contact_skills.tasks.demos import make_demonstration
 
     get_task(task)  # an unknown task fails here, before any simulation or database
-    with _progress(as_json) as progress:
+    with progress_bar(as_json) as progress:
         job = progress.add_task(f"demonstrating {task}", total=None)
         d = make_demonstration(task, seed,
                                progress=lambda i, n: progress.update(job, completed=i, total=n))
-    with _open(db, create=True) as store:
+    with open_store(db, create=True) as store:
         demo_id = store.add_demonstration(d)
     out = {"id": demo_id, "task": d.task, "samples": len(d), "duration": d.duration,
            "seed": seed, "db": str(db)}
     message = (f"recorded demonstration {demo_id}: {d.task}, {len(d)} samples, "
                f"{d.duration:.3f} s at {d.sample_rate:g} Hz (simulated teacher, seed {seed})")
-    _emit(as_json, out, lambda c: c.print(message, markup=False, highlight=False))
-
-
-def _parse_stiffness(text: str, limits=None) -> list[float]:
-    """``"Kp,Ko"`` (isotropic) or six values ``"Kx,Ky,Kz,Krx,Kry,Krz"`` -> (6,), checked against
-    the task's ``limits`` (a :class:`~contact_skills.control.GainLimits`) when given."""
-    L = limits
-    try:
-        values = [float(v) for v in text.split(",")]
-    except ValueError:
-        values = []
-    if len(values) == 2:
-        values = [values[0]] * 3 + [values[1]] * 3
-    if len(values) != 6:
-        raise typer.BadParameter(f"expected 'Kp,Ko' or six comma-separated numbers, got {text!r}",
-                                 param_hint="'--stiffness'")
-    if L is not None and not L.contains(values):
-        raise typer.BadParameter(
-            f"{text!r} is outside the gain limits K^p in [{L.kp_min:g}, {L.kp_max:g}] N/m, "
-            f"K^o in [{L.ko_min:g}, {L.ko_max:g}] Nm/rad", param_hint="'--stiffness'")
-    return values
-
-
-def _parse_vector(text: str, hint: str) -> list[float]:
-    """``"dx,dy,dz"`` -> three finite floats (m)."""
-    try:
-        values = [float(v) for v in text.split(",")]
-    except ValueError:
-        values = []
-    if len(values) != 3 or not all(math.isfinite(v) for v in values):
-        raise typer.BadParameter(f"expected three comma-separated numbers in m, got {text!r}",
-                                 param_hint=hint)
-    return values
+    emit(as_json, out, lambda c: c.print(message, markup=False, highlight=False))
 
 
 @app.command()
@@ -702,13 +527,13 @@ def execute(
     wrench_cutoff: Annotated[float | None, typer.Option(
         "--wrench-cutoff", help="Cut-off (Hz) of the first-order low-pass on the measured "
         "wrench before the admittance controller (default: off, as the paper); 0 is off.")] = None,
-    robot: RobotOpt = None,
-    ft: FtOpt = "robot",
-    tcp: TcpOpt = "0,0,0",
-    workspace: WorkspaceOpt = None,
-    max_force: MaxForceOpt = None,
-    force: ForceOpt = False,
-    realtime: RealtimeOpt = True,
+    robot: WithRobot = None,
+    ft: WithFt = "robot",
+    tcp: WithTcp = "0,0,0",
+    workspace: WithWorkspace = None,
+    max_force: WithMaxForce = None,
+    force: WithForce = False,
+    realtime: WithRealtime = True,
     db: Db = DEFAULT_DB,
     as_json: Json = False,
 ) -> None:
@@ -729,7 +554,7 @@ def execute(
         raise typer.BadParameter("a policy runs with the settings of its training run",
                                  param_hint="'--wrench-cutoff'")
     if stiffness is not None:
-        _parse_stiffness(stiffness)  # the format, before the database is opened
+        parse_stiffness(stiffness)  # the format, before the database is opened
     if not math.isfinite(offset_y):
         raise typer.BadParameter(f"must be finite, got {offset_y}", param_hint="'--offset-y'")
     if wrench_cutoff is not None and not (math.isfinite(wrench_cutoff) and wrench_cutoff >= 0):
@@ -739,12 +564,12 @@ def execute(
         return _execute_on_robot(dmp, stiffness, policy, trials, condition, wrench_cutoff, robot,
                                  ft, tcp, workspace, max_force, force, realtime, db, as_json)
     offset = [0.0, float(offset_y), 0.0]
-    retarget = None if goal_offset is None else _parse_vector(goal_offset, "'--goal-offset'")
-    engine = _executor(executor, workers, ray_address)
+    retarget = None if goal_offset is None else parse_vector(goal_offset, "'--goal-offset'")
+    engine = executor_from_options(executor, workers, ray_address)
     from contact_skills.control.filters import DEFAULT_WRENCH_CUTOFF
     from contact_skills.runtime import FixedStiffness, get_task
 
-    with _open(db) as store:
+    with open_store(db) as store:
         task = store.dmp_info(dmp)["task"]
         try:
             module = get_task(task)
@@ -752,7 +577,7 @@ def execute(
             raise ValueError(f"DMP {dmp} was fitted to a {task!r} demonstration: {e}") from None
         options: dict[str, Any] = {} if retarget is None else {"goal_offset": retarget}
         if policy is None:
-            source = FixedStiffness(_parse_stiffness(stiffness, module.limits))
+            source = FixedStiffness(parse_stiffness(stiffness, module.limits))
             cutoff = DEFAULT_WRENCH_CUTOFF if wrench_cutoff is None else (wrench_cutoff or None)
             options["wrench_cutoff"] = cutoff
         else:
@@ -770,14 +595,14 @@ def execute(
         n = out["trials"]
         rows = [["success", out["successes"], f"{100 * out['successes'] / n:.1f}"]]
         rows += [[kind, k, f"{100 * k / n:.1f}"] for kind, k in out["failures"].items()]
-        c.print(_table(f"DMP {dmp} on {task}, {source.label}, offset y {1e3 * offset_y:g} mm, "
-                       f"{n} trials (seed {seed}): success rate {100 * out['success_rate']:.1f} %",
-                       ["outcome", "trials", "%"], rows))
+        c.print(table(f"DMP {dmp} on {task}, {source.label}, offset y {1e3 * offset_y:g} mm, "
+                      f"{n} trials (seed {seed}): success rate {100 * out['success_rate']:.1f} %",
+                      ["outcome", "trials", "%"], rows))
         ids = out["episode_ids"]
         c.print(f"episodes {ids[0]}-{ids[-1]} in {db} ({out['seconds']:.1f} s)", markup=False,
                 highlight=False)
 
-    _emit(as_json, out, render)
+    emit(as_json, out, render)
 
 
 def _execute(store: Store, dmp_id: int, task, source, n: int, offset: list[float], seed: int,
@@ -798,7 +623,7 @@ def _execute(store: Store, dmp_id: int, task, source, n: int, offset: list[float
     def kept() -> str:
         return f"{len(ids)} of {n} episode(s) stored in {store.path}"
 
-    with _ctrl_c(kept), _progress(quiet) as progress:
+    with ctrl_c(kept), progress_bar(quiet) as progress:
         job = progress.add_task(f"{task.name} trials", total=n)
 
         def on_result(r) -> None:
@@ -834,14 +659,14 @@ def _execute_on_robot(dmp_id: int, stiffness: str | None, policy: int | None, n:
     from contact_skills.storage.persistence import store_result
 
     target, sensor = hw.parse_robot(robot_text), hw.parse_ft(ft_text)
-    tcp = tuple(_parse_vector(tcp_text, "'--tcp'"))
+    tcp = tuple(parse_vector(tcp_text, "'--tcp'"))
     box = None if workspace is None else [float(v) for v in workspace.split(",")]
     guard = hw.workspace_guard(box, max_force)
-    with _open(db) as store:
+    with open_store(db) as store:
         task = get_task(store.dmp_info(dmp_id)["task"])
         skill = store.get_dmp(dmp_id)
         if policy is None:
-            source = FixedStiffness(_parse_stiffness(stiffness, task.limits))
+            source = FixedStiffness(parse_stiffness(stiffness, task.limits))
         else:
             from contact_skills.rl.policy import PolicyStiffness
 
@@ -864,40 +689,21 @@ def _execute_on_robot(dmp_id: int, stiffness: str | None, policy: int | None, n:
                 runs = hw.run_episodes(arm, skill, task, source, n, on_episode=keep,
                                        wrench_cutoff=wrench_cutoff or None)
             except InterruptedAtRest:
-                _interrupted(f"{len(episodes)} episode(s) stored ({episodes})")
+                interrupted(f"{len(episodes)} episode(s) stored ({episodes})")
             except KeyboardInterrupt:
-                _interrupted(f"{len(episodes)} episode(s) stored ({episodes}), not the one "
-                             "the second Ctrl-C ended", twice=True)
+                interrupted(f"{len(episodes)} episode(s) stored ({episodes}), not the one "
+                            "the second Ctrl-C ended", twice=True)
     outcomes = Counter(ep.record.reason or ep.record.outcome.value for ep in runs)
     out = {"robot": robot_text, "ft": ft_text, "dmp": dmp_id, "task": task.name,
            "episodes": n, "episode_ids": episodes, "outcomes": dict(outcomes),
            "check": verdict.verdict, "timing": [ep.timing for ep in runs]}
-    _emit(as_json, out, lambda c: c.print(
-        f"{n} episode(s) of DMP {dmp_id} on {robot_text}: {dict(outcomes)}; episodes "
-        f"{episodes} in {db}", markup=False, highlight=False))
-
-
-@contextlib.contextmanager
-def _ctrl_c(what: str | Callable[[], str]) -> Iterator[None]:
-    """Ctrl-C during a long simulated command: one line saying what was kept and how to go on
-    (``what``, or what it returns at that moment), and exit 130 (the shell's code for SIGINT),
-    instead of typer's silent exit 130."""
-    try:
-        yield
-    except KeyboardInterrupt:
-        _error(f"interrupted (Ctrl-C): {what() if callable(what) else what}")
-        raise typer.Exit(130) from None
+    emit(as_json, out, lambda c: c.print(
+       f"{n} episode(s) of DMP {dmp_id} on {robot_text}: {dict(outcomes)}; episodes "
+       f"{episodes} in {db}", markup=False, highlight=False))
 
 
 _RESUME_TRAINING = ("each training run keeps its last checkpoint; 'contact-skills list' shows "
                     "the runs and 'contact-skills train --resume RUN' continues one")
-
-
-def _interrupted(what: str, twice: bool = False) -> None:
-    """Ctrl-C on the robot (``twice``: pressed again, which stops without saving more): the arm
-    is at rest and ``what`` was kept; one line, exit 130 (the shell's code for SIGINT)."""
-    _error(f"interrupted{' twice' if twice else ''} (Ctrl-C): the arm is at rest; {what}")
-    raise typer.Exit(130)
 
 
 @app.command()
@@ -943,12 +749,12 @@ def train(
         "--completion", help="'paper': the reward's completion term pays every episode that "
         "ran to its end; 'task': only those the task judges successful (a finished failure "
         "scores as terminated).")] = "paper",
-    robot: RobotOpt = None,
-    ft: FtOpt = None,
-    tcp: TcpOpt = None,
-    workspace: WorkspaceOpt = None,
-    max_force: MaxForceOpt = None,
-    force: ForceOpt = False,
+    robot: WithRobot = None,
+    ft: WithFt = None,
+    tcp: WithTcp = None,
+    workspace: WithWorkspace = None,
+    max_force: WithMaxForce = None,
+    force: WithForce = False,
     realtime: Annotated[bool | None, typer.Option(
         "--realtime/--no-realtime", help="With --robot: require a real-time kernel (default; "
         "a resumed run keeps its own); --no-realtime for a simulator such as franka-sim.")
@@ -1002,14 +808,14 @@ def train(
                         tensorboard)
         return
     if seeds is not None:
-        _train_seeds(task, dmp, steps, _parse_seeds(seeds), envs, run_dir, checkpoint_every,
-                     env_kwargs, _executor(executor, workers, ray_address), resume, db,
+        _train_seeds(task, dmp, steps, parse_seeds(seeds), envs, run_dir, checkpoint_every,
+                     env_kwargs, executor_from_options(executor, workers, ray_address), resume, db,
                      as_json, tensorboard)
         return
     if executor != "processes" or ray_address is not None:
         raise typer.BadParameter("a single run trains in this process; give --seeds to train "
                                  "several at once on an executor", param_hint="'--executor'")
-    with _open(db, create=True) as store:
+    with open_store(db, create=True) as store:
         if resume is None:
             if dmp is not None:
                 store.dmp_info(dmp)  # unknown id: one line, before any work
@@ -1017,7 +823,7 @@ def train(
         else:
             store.get_training_run(resume)
             folder = run_dir
-        with _ctrl_c(_RESUME_TRAINING), _progress(as_json) as progress:
+        with ctrl_c(_RESUME_TRAINING), progress_bar(as_json) as progress:
             job = progress.add_task(f"SAC on {task}", total=steps)
 
             def on_progress(info: dict[str, Any]) -> None:
@@ -1044,12 +850,12 @@ def train(
                 f"policy = checkpoint {out['checkpoint_id']} ({out['checkpoint']})",
                 markup=False, highlight=False)
 
-    _emit(as_json, out, render)
+    emit(as_json, out, render)
 
 
 def _robot_settings_of(db: Path, run_id: int) -> dict[str, Any] | None:
     """The robot settings training run ``run_id`` keeps, or None if it trained in simulation."""
-    with _open(db) as store:
+    with open_store(db) as store:
         return store.get_training_run(run_id)["config"].get("robot")
 
 
@@ -1072,7 +878,7 @@ def _train_on_robot(dmp: int | None, steps: int, seed: int, resume: int | None,
     from contact_skills.runtime import get_task
 
     given = {"robot": robot_text or None, "ft": ft_text,
-             "tcp": None if tcp_text is None else _parse_vector(tcp_text, "'--tcp'"),
+             "tcp": None if tcp_text is None else parse_vector(tcp_text, "'--tcp'"),
              "workspace": None if workspace is None else [float(v) for v in workspace.split(",")],
              "max_force": max_force, "realtime": realtime}
     kept = None if resume is None else _robot_settings_of(db, resume)
@@ -1086,7 +892,7 @@ def _train_on_robot(dmp: int | None, steps: int, seed: int, resume: int | None,
     guard = hw.workspace_guard(settings["workspace"], settings["max_force"])
     if kept is not None:
         settings = kept  # the run's own, as train() compares them
-    with _open(db) as store:
+    with open_store(db) as store:
         if resume is None:
             if dmp is None:
                 raise typer.BadParameter("train --robot needs the skill's --dmp",
@@ -1125,13 +931,13 @@ def _train_on_robot(dmp: int | None, steps: int, seed: int, resume: int | None,
                     env_kwargs=(env_kwargs or None) if new else None, tensorboard=tensorboard)
             except TrainingInterrupted as e:
                 run = e.info
-                _interrupted(f"training run {run.run_id} at step {run.steps}, checkpoint "
-                             f"{run.checkpoint_id} ({run.checkpoint}), {len(e.episode_ids)} "
-                             f"episode(s) stored; continue with --resume {run.run_id}")
+                interrupted(f"training run {run.run_id} at step {run.steps}, checkpoint "
+                            f"{run.checkpoint_id} ({run.checkpoint}), {len(e.episode_ids)} "
+                            f"episode(s) stored; continue with --resume {run.run_id}")
             except KeyboardInterrupt as e:
-                _interrupted(f"{len(getattr(e, 'episode_ids', []))} episode(s) stored, not the "
-                             "one the second Ctrl-C ended, and no checkpoint since the last; "
-                             + _RESUME_TRAINING, twice=True)
+                interrupted(f"{len(getattr(e, 'episode_ids', []))} episode(s) stored, not the "
+                            "one the second Ctrl-C ended, and no checkpoint since the last; "
+                            + _RESUME_TRAINING, twice=True)
         in_store = run_episode_count(store, dmp_id, info.run_id)
     out = {"id": info.run_id, "run_dir": str(info.run_dir), "steps": info.steps,
            "total_steps": info.total_steps, "episodes": info.episodes,
@@ -1140,11 +946,11 @@ def _train_on_robot(dmp: int | None, steps: int, seed: int, resume: int | None,
            "seconds": info.wall_time, "robot": robot_text, "ft": ft_text, "dmp": dmp_id,
            "task": task.name, "check": verdict.verdict, "episode_ids": episodes,
            "stored_episodes": in_store}
-    _emit(as_json, out, lambda c: c.print(
-        f"training run {out['id']} on {robot_text}: {out['steps']}/{out['total_steps']} steps, "
-        f"{out['episodes']} episodes learnt from; {in_store} of the run's episodes in {db}, "
-        f"{len(episodes)} of them from this session; policy = checkpoint "
-        f"{out['checkpoint_id']} ({out['checkpoint']})", markup=False, highlight=False))
+    emit(as_json, out, lambda c: c.print(
+       f"training run {out['id']} on {robot_text}: {out['steps']}/{out['total_steps']} steps, "
+       f"{out['episodes']} episodes learnt from; {in_store} of the run's episodes in {db}, "
+       f"{len(episodes)} of them from this session; policy = checkpoint "
+       f"{out['checkpoint_id']} ({out['checkpoint']})", markup=False, highlight=False))
 
 
 def _parse_range_mm(text: str) -> tuple[float, float]:
@@ -1159,18 +965,6 @@ def _parse_range_mm(text: str) -> tuple[float, float]:
     return lo, hi
 
 
-def _parse_seeds(text: str, hint: str = "'--seeds'") -> list[int]:
-    """``"1,2,3"`` -> distinct integers (``hint``: the option, for the error)."""
-    try:
-        values = [int(v) for v in text.split(",")]
-    except ValueError:
-        values = []
-    if not values or len(set(values)) != len(values):
-        raise typer.BadParameter(f"expected distinct comma-separated integers, got {text!r}",
-                                 param_hint=hint)
-    return values
-
-
 def _train_seeds(task: str, dmp: int | None, steps: int, seeds: list[int], envs: int,
                  run_dir: Path | None, checkpoint_every: int, env_kwargs: dict[str, Any],
                  engine, resume: int | None, db: Path, as_json: bool,
@@ -1182,12 +976,12 @@ def _train_seeds(task: str, dmp: int | None, steps: int, seeds: list[int], envs:
     if resume is not None:
         raise typer.BadParameter("--resume continues one run; resume each of several by its id",
                                  param_hint="'--seeds'")
-    with _open(db, create=True) as store:
+    with open_store(db, create=True) as store:
         if dmp is not None:
             store.dmp_info(dmp)  # unknown id: one line, before any work
     root = run_dir or Path("runs") / f"{task}-{int(time.time())}"
     t0 = time.perf_counter()
-    with _ctrl_c(_RESUME_TRAINING), engine, _progress(as_json) as progress:
+    with ctrl_c(_RESUME_TRAINING), engine, progress_bar(as_json) as progress:
         job = progress.add_task(f"SAC on {task}, {len(seeds)} seeds (runs)", total=len(seeds))
         runs = train_seeds(task, dmp, seeds, root, db=db, workers=engine,
                            on_run=lambda info: progress.advance(job), steps=steps, envs=envs,
@@ -1201,14 +995,14 @@ def _train_seeds(task: str, dmp: int | None, steps: int, seeds: list[int], envs:
            "seeds": seeds, "seconds": time.perf_counter() - t0}
 
     def render(c) -> None:
-        c.print(_table(f"{len(seeds)} training runs of SAC on {task} "
-                       f"({out['seconds']:.1f} s)",
-                       ["run", "seed", "steps", "episodes", "steps/s", "checkpoint"],
-                       [[r["id"], r["seed"], r["steps"], r["episodes"],
-                         f"{r['steps_per_second']:.1f}", r["checkpoint_id"]]
-                        for r in out["runs"]]))
+        c.print(table(f"{len(seeds)} training runs of SAC on {task} "
+                      f"({out['seconds']:.1f} s)",
+                      ["run", "seed", "steps", "episodes", "steps/s", "checkpoint"],
+                      [[r["id"], r["seed"], r["steps"], r["episodes"],
+                        f"{r['steps_per_second']:.1f}", r["checkpoint_id"]]
+                       for r in out["runs"]]))
 
-    _emit(as_json, out, render)
+    emit(as_json, out, render)
 
 
 @app.command()
@@ -1235,105 +1029,19 @@ def check(
 
     if not 0 < margin <= 1:
         raise typer.BadParameter(f"must be in (0, 1], got {margin}", param_hint="'--margin'")
-    with _open(db) as store:
+    with open_store(db) as store:
         task = store.dmp_info(dmp)["task"]
         module = get_task(task)
-        K = None if stiffness is None else _parse_stiffness(stiffness, module.limits)
+        K = None if stiffness is None else parse_stiffness(stiffness, module.limits)
         result = check_dmp(store.get_dmp(dmp), module, K, margin=margin,
                            robot=robot.partition(":")[0])
     if plot is not None:
         plot_check(result, plot)
     out = {"dmp": dmp, "task": task, "ok": result.ok, **result.summary(),
            "plot": None if plot is None else str(plot)}
-    _emit(as_json, out, lambda c: c.print(result.verdict, markup=False, highlight=False))
+    emit(as_json, out, lambda c: c.print(result.verdict, markup=False, highlight=False))
     if not result.ok:
         raise typer.Exit(1)
-
-
-class _StageBars:
-    """``reproduce``'s progress (:data:`contact_skills.experiments.pipeline.Progress`) as rich bars:
-    the running stage (``"stage: <name>"`` events) with the trials of its conditions met so far
-    (done / total) and an ETA over them (a stage announces a batch's conditions when the batch
-    starts, so that a stage run as one batch has its ETA from the first trial; trials reused from
-    the store do not count as done this run), under it a bar per piece of work in flight (a
-    condition's trials once its first trial of this run is in, SAC's steps, the
-    demonstrations) with done / total and an ETA; a finished piece's bar goes, a finished stage
-    leaves one line on stderr. Work in the background (labels prefixed with
-    :data:`~contact_skills.experiments.pipeline.BACKGROUND`, reported from another thread) keeps its
-    bar across the stages until it is done."""
-
-    def __init__(self, progress, quiet: bool) -> None:
-        import threading
-
-        self.progress, self.quiet = progress, quiet
-        self.lock = threading.Lock()
-        self.background: dict[str, Any] = {}
-        self.stage: Any = None
-        self.name = ""
-        self.started = 0.0
-        self.count = 0
-        self.bars: dict[str, Any] = {}
-        self.trials: dict[str, tuple[int, int]] = {}
-        self.reused: dict[str, int] = {}  # a condition's trials done when it was announced
-
-    def __call__(self, label: str, done: int, total: int) -> None:
-        with self.lock:
-            self._update(label, done, total)
-
-    def _update(self, label: str, done: int, total: int) -> None:
-        from contact_skills.experiments.pipeline import BACKGROUND, TRIALS
-
-        if label.startswith(BACKGROUND):
-            bar = self.background.get(label)
-            if bar is None:
-                bar = self.background[label] = self.progress.add_task(
-                    f"  {label}", total=total, completed=done, reused=done)
-            self.progress.update(bar, completed=done, total=total)
-            if done >= total:
-                self.progress.remove_task(self.background.pop(label))
-            return
-        if label.startswith("stage: "):
-            self._stage(label.removeprefix("stage: "), done >= total)
-            return
-        trials = label.startswith(TRIALS)
-        first = self.reused.setdefault(label, done) if trials else done
-        bar = self.bars.get(label)
-        # a batch announces all its conditions at once: a condition's bar waits for its first
-        # trial, not to fill the screen with bars of conditions still queued
-        if bar is None and (not trials or first < done < total):
-            bar = self.bars[label] = self.progress.add_task(
-                f"  {label.removeprefix(TRIALS)}", total=total, completed=done, reused=done)
-        elif bar is not None:
-            self.progress.update(bar, completed=done, total=total)
-        if bar is not None and done >= total:
-            self.progress.remove_task(self.bars.pop(label))
-        if trials and self.stage is not None:
-            self.trials[label] = (done, total)
-            self.progress.update(self.stage, completed=sum(d for d, _ in self.trials.values()),
-                                 total=sum(t for _, t in self.trials.values()),
-                                 reused=sum(self.reused[k] for k in self.trials))
-
-    def _stage(self, name: str, finished: bool) -> None:
-        if not finished:
-            self.count += 1
-            self.started = self.progress.get_time()
-            self.trials.clear()
-            self.reused.clear()
-            self.stage = self.progress.add_task(f"stage {self.count}: {name}, trials so far",
-                                                total=None, reused=0)
-            return
-        for bar in self.bars.values():
-            self.progress.remove_task(bar)
-        self.bars.clear()
-        if self.stage is not None:
-            self.progress.remove_task(self.stage)
-            self.stage = None
-        if not self.quiet:
-            n = sum(t for _, t in self.trials.values())
-            trials = f", {n} trials" if n else ""
-            seconds = self.progress.get_time() - self.started
-            self.progress.console.print(f"stage {self.count}: {name} ({seconds:.1f} s{trials})",
-                                        markup=False, highlight=False)
 
 
 @app.command()
@@ -1369,14 +1077,14 @@ def reproduce(
     write OUT/report.md with the table and figures. An interrupted run resumes where it stopped
     (finished stages are reused from the store; every trial is stored as it finishes). Shows the
     stage, and each condition's trials done / total with an ETA."""
-    from contact_skills.experiments.pipeline import Settings
-    from contact_skills.experiments.pipeline import reproduce as run_all
+    from contact_skills.experiments import Settings
+    from contact_skills.experiments import reproduce as run_all
 
     if quick and paper:
         raise typer.BadParameter("choose one of --quick and --paper", param_hint="'--paper'")
     overrides: dict[str, Any] = {"concurrent_trainings": concurrent_trainings}
     if sac_seeds is not None:
-        overrides["sac_seeds"] = tuple(_parse_seeds(sac_seeds, "'--sac-seeds'"))
+        overrides["sac_seeds"] = tuple(parse_seeds(sac_seeds, "'--sac-seeds'"))
     if sac_peg is not None:
         overrides["sac_peg"] = sac_peg
     settings = Settings.of_mode(quick, paper, **overrides)
@@ -1384,22 +1092,18 @@ def reproduce(
         settings.check_sac_seeds()
     except ValueError as e:
         raise typer.BadParameter(str(e), param_hint="'--sac-seeds'") from None
-    engine = _executor(executor, workers, ray_address)
+    engine = executor_from_options(executor, workers, ray_address)
     t0 = time.perf_counter()
     kept = (f"every finished trial, stage and training checkpoint is kept in {db}; the same "
             "command resumes from them")
-    with _ctrl_c(kept), engine, _progress(as_json) as progress:
+    with ctrl_c(kept), engine, progress_bar(as_json) as progress:
         report = run_all(db, out, settings=settings, workers=workers, executor=engine,
-                         progress=_StageBars(progress, quiet=as_json))
+                         progress=StageBars(progress, quiet=as_json))
     result = {"report": str(report), "quick": quick, "paper": paper,
               "sac_seeds": list(settings.sac_seeds), "db": str(db),
               "seconds": time.perf_counter() - t0}
-    _emit(as_json, result, lambda c: c.print(f"report: {report}", markup=False, highlight=False))
+    emit(as_json, result, lambda c: c.print(f"report: {report}", markup=False, highlight=False))
 
-
-from contact_skills.cli.robot import robot_app  # noqa: E402  (after the helpers it imports lazily)
-from contact_skills.cli.study import study_app  # noqa: E402
 
 app.add_typer(robot_app)
 app.add_typer(study_app)
-

@@ -3,9 +3,10 @@
 ``robot doctor`` judges whether this machine, under its present load, runs the 1 kHz loop well
 enough (:mod:`contact_skills.hardware.doctor`); ``robot calibrate`` measures the pose-dependent bias
 of the robot's own wrench estimate (:mod:`contact_skills.franka.wrench_calibration`) for
-``--ft robot,calibration=FILE``. Kept apart from :mod:`contact_skills.cli.app` so that it stays
-small; the main app adds this one as its ``robot`` group, and the same error handling applies. As
-there, heavy modules are imported inside the commands.
+``--ft robot,calibration=FILE``. Both connect through the one robot-settings parser,
+:class:`~contact_skills.cli.common.RobotSettings`; the app (:mod:`contact_skills.cli.app`) adds
+this group as ``robot``, and its error handling applies. Heavy modules are imported inside the
+commands.
 """
 
 from __future__ import annotations
@@ -15,27 +16,22 @@ from typing import Annotated
 
 import typer
 
+from contact_skills.cli.common import Json, Realtime, Robot, RobotSettings, Tcp, emit, table
+
 __all__ = ["robot_app"]
 
 robot_app = typer.Typer(name="robot", no_args_is_help=True, rich_markup_mode="markdown",
                         help="The real robot itself: loop health (doctor) and the calibration "
                              "of its wrench estimate (calibrate).")
 
-RobotOpt = Annotated[str, typer.Option(
-    "--robot", help="The robot: fr3:IP or panda:IP (see 'Run it on your robot' in the README).")]
-Tcp = Annotated[str, typer.Option("--tcp", help="The TCP in the flange frame 'x,y,z' m.")]
-Realtime = Annotated[bool, typer.Option(
-    "--realtime/--no-realtime", help="Require a real-time kernel (libfranka's default); "
-    "--no-realtime for a simulator such as franka-sim.")]
 JointSpeed = Annotated[float, typer.Option(
     "--joint-speed", min=0.01, max=1.0,
     help="Fraction of the joint velocity and acceleration limits the joint moves may use.")]
-Json = Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")]
 
 
 @robot_app.command()
 def doctor(
-    robot: RobotOpt,
+    robot: Robot,
     ft: Annotated[str, typer.Option(
         "--ft", help="The wrench source the loop polls, as a skill would: "
         "netft:IP[:PORT][,cpf=N,cpt=N] (the F/T socket open and streaming) or "
@@ -60,32 +56,28 @@ def doctor(
     contact_skills.robot.loop_timing (with their sources), and whether the host kept up with
     real time (a simulator's clock waits for it; the hold stops after 3 x SECONDS + 2 s of host
     time). Exits 1 when it is not."""
-    from contact_skills.cli.app import _emit, _parse_vector
-    from contact_skills.hardware import episodes as hw
     from contact_skills.hardware.doctor import diagnose
 
-    target, sensor = hw.parse_robot(robot), hw.parse_ft(ft)
-    tcp_xyz = tuple(_parse_vector(tcp, "'--tcp'"))
+    settings = RobotSettings.parse(robot, ft, tcp, realtime=realtime)
+
     def progress(held: float, host: float) -> None:
         typer.echo(f"doctor: {held:.1f} of {seconds:g} s held ({host:.1f} s of host time)",
                    err=True)
 
-    with hw.connect(target, sensor, tcp=tcp_xyz, realtime=realtime, harden_loop=harden) as arm:
+    with settings.connect(harden_loop=harden) as arm:
         report = diagnose(arm, seconds, require_realtime=realtime, progress=progress)
     out = {"robot": robot, "ft": ft, **report.to_dict()}
-    _emit(as_json, out, lambda c: _render_doctor(c, out))
+    emit(as_json, out, lambda c: _render_doctor(c, out))
     return 0 if report.fit else 1
 
 
 def _render_doctor(c, out: dict) -> None:
-    from contact_skills.cli.app import _table
-
     rows = [[ch["name"], f"{ch['value']:.4g}", f"{ch['limit']:.4g}",
              ("ok" if ch["ok"] else "FAIL") + ("" if ch["required"] else " (not required)"),
              ch["source"]] for ch in out["checks"]]
-    c.print(_table(f"robot doctor on {out['robot']} ({out['ft']}), {out['seconds']:.1f} s held "
-                   f"({out['host_seconds']:.1f} s of host time)",
-                   ["check", "value", "limit", "result", "notes"], rows))
+    c.print(table(f"robot doctor on {out['robot']} ({out['ft']}), {out['seconds']:.1f} s held "
+                  f"({out['host_seconds']:.1f} s of host time)",
+                  ["check", "value", "limit", "result", "notes"], rows))
     t = out["timing"]
     if "host_period_p50_ms" in t:
         edges = t["histogram_edges_ms"]
@@ -125,7 +117,7 @@ def _render_doctor(c, out: dict) -> None:
 
 @robot_app.command()
 def calibrate(
-    robot: RobotOpt,
+    robot: Robot,
     out: Annotated[Path, typer.Option(
         "--out", help="The calibration file to write (JSON), for --ft robot,calibration=FILE.",
         dir_okay=False)] = Path("wrench-calibration.json"),
@@ -145,15 +137,11 @@ def calibrate(
     estimate at rest in each, and fits its bias as a constant plus the wrench of an unmodelled
     mass at a point of the tool (least squares); writes it to OUT. The arm returns to its start.
     Use it with --ft robot,calibration=OUT and the same --tcp."""
-    from contact_skills.cli.app import _emit, _parse_vector
     from contact_skills.franka.wrench_calibration import calibrate_wrench_bias
-    from contact_skills.hardware import episodes as hw
     from contact_skills.storage.persistence import write_text
 
-    target = hw.parse_robot(robot)
-    tcp_xyz = tuple(_parse_vector(tcp, "'--tcp'"))
-    with hw.connect(target, hw.SensorTarget("robot"), tcp=tcp_xyz, realtime=realtime,
-                    joint_speed=joint_speed) as arm:
+    settings = RobotSettings.parse(robot, "robot", tcp, realtime=realtime)
+    with settings.connect(joint_speed=joint_speed) as arm:
         run = calibrate_wrench_bias(arm, settle=settle, average=average)
     write_text(out, run.to_json())
     res = run.residuals()
@@ -174,4 +162,4 @@ def calibrate(
         ):
             c.print(line, markup=False, highlight=False)
 
-    _emit(as_json, result, render)
+    emit(as_json, result, render)
