@@ -126,7 +126,7 @@ def test_plot_command_writes_the_png(stored, tmp_path, monkeypatch):
 def test_plot_figure_of_a_stored_episode(stored):
     """The command's figure from a real episode: F_d is the DMP's reference at the stored
     cycles, K^p the fixed stiffness."""
-    from contact_skills.cli.app import _episode_series
+    from contact_skills.cli.plot import _episode_series
 
     db, (a, _), results = stored
     with Store(db) as s:

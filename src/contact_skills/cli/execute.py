@@ -1,0 +1,243 @@
+"""``execute``: a DMP on its task at a fixed stiffness or under a trained policy, in simulation
+(trials on an executor) or on a real robot (episodes after the pre-flight check); every episode
+is stored as it finishes."""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any
+
+import typer
+
+from contact_skills.cli.common import (
+    DEFAULT_DB,
+    Db,
+    Engine,
+    Json,
+    RayAddress,
+    WithForce,
+    WithFt,
+    WithMaxForce,
+    WithRealtime,
+    WithRobot,
+    WithTcp,
+    WithWorkspace,
+    ctrl_c,
+    emit,
+    executor_from_options,
+    interrupted,
+    open_store,
+    parse_stiffness,
+    parse_vector,
+    progress_bar,
+    table,
+)
+
+if TYPE_CHECKING:
+    from contact_skills.storage.store import Store
+
+__all__ = ["execute"]
+
+
+def execute(
+    dmp: Annotated[int, typer.Option("--dmp", help="DMP id; its demonstration names the task.")],
+    stiffness: Annotated[str | None, typer.Option(
+        "--stiffness", help="Fixed stiffness 'Kp,Ko' (N/m, Nm/rad; isotropic) or six values "
+        "'Kx,Ky,Kz,Krx,Kry,Krz'.")] = None,
+    policy: Annotated[int | None, typer.Option(
+        "--policy", help="Checkpoint id of a trained SAC policy (from 'train') that sets the "
+        "stiffness online, instead of --stiffness.")] = None,
+    trials: Annotated[int, typer.Option("--trials", min=1, help="Number of trials.")] = 100,
+    offset_y: Annotated[float, typer.Option(
+        "--offset-y", help="Shift of the base frame along +y in m (the paper's 1 mm test: "
+        "0.001).")] = 0.0,
+    goal_offset: Annotated[str | None, typer.Option(
+        "--goal-offset", help="Re-target the DMP: move its goal by 'dx,dy,dz' m (base frame), "
+        "e.g. to a measured hole position; on axes the demonstration returns to its start the "
+        "whole movement moves.")] = None,
+    seed: Annotated[int, typer.Option(help="Seed of the trials' variation.")] = 0,
+    workers: Annotated[int, typer.Option(
+        "--workers", min=1, help="Worker processes (default 1); results do not depend on it.")
+    ] = 1,
+    executor: Engine = "processes",
+    ray_address: RayAddress = None,
+    condition: Annotated[str, typer.Option(
+        help="Name of the experimental group, stored with each episode.")] = "fixed",
+    wrench_cutoff: Annotated[float | None, typer.Option(
+        "--wrench-cutoff", help="Cut-off (Hz) of the first-order low-pass on the measured "
+        "wrench before the admittance controller (default: off, as the paper); 0 is off.")] = None,
+    robot: WithRobot = None,
+    ft: WithFt = "robot",
+    tcp: WithTcp = "0,0,0",
+    workspace: WithWorkspace = None,
+    max_force: WithMaxForce = None,
+    force: WithForce = False,
+    realtime: WithRealtime = True,
+    db: Db = DEFAULT_DB,
+    as_json: Json = False,
+) -> None:
+    """Execute a DMP on its task at a fixed stiffness or under a trained policy, store every
+    episode, report the outcomes.
+
+    Trial i of a run seeded N samples its variation (fixture placement, friction, start pose,
+    sensor noise) from (N, i), so results are the same for any number of --workers, and a policy
+    meets exactly the trials a fixed stiffness meets. Each episode (with K(t)) is stored as soon
+    as it finishes: an interrupted run keeps what it finished. Failures are counted by kind:
+    terminated by which state element, error by which libfranka error, or finished without
+    completing the task.
+    """
+    if (stiffness is None) == (policy is None):
+        raise typer.BadParameter("give exactly one of --stiffness and --policy",
+                                 param_hint="'--stiffness' / '--policy'")
+    if policy is not None and wrench_cutoff is not None:
+        raise typer.BadParameter("a policy runs with the settings of its training run",
+                                 param_hint="'--wrench-cutoff'")
+    if stiffness is not None:
+        parse_stiffness(stiffness)  # the format, before the database is opened
+    if not math.isfinite(offset_y):
+        raise typer.BadParameter(f"must be finite, got {offset_y}", param_hint="'--offset-y'")
+    if wrench_cutoff is not None and not (math.isfinite(wrench_cutoff) and wrench_cutoff >= 0):
+        raise typer.BadParameter(f"must be >= 0 Hz, got {wrench_cutoff}",
+                                 param_hint="'--wrench-cutoff'")
+    if robot is not None:
+        return _execute_on_robot(dmp, stiffness, policy, trials, condition, wrench_cutoff, robot,
+                                 ft, tcp, workspace, max_force, force, realtime, db, as_json)
+    offset = [0.0, float(offset_y), 0.0]
+    retarget = None if goal_offset is None else parse_vector(goal_offset, "'--goal-offset'")
+    engine = executor_from_options(executor, workers, ray_address)
+    from contact_skills.control.filters import DEFAULT_WRENCH_CUTOFF
+    from contact_skills.runtime import FixedStiffness, get_task
+
+    with open_store(db) as store:
+        task = store.dmp_info(dmp)["task"]
+        try:
+            module = get_task(task)
+        except ValueError as e:
+            raise ValueError(f"DMP {dmp} was fitted to a {task!r} demonstration: {e}") from None
+        options: dict[str, Any] = {} if retarget is None else {"goal_offset": retarget}
+        if policy is None:
+            source = FixedStiffness(parse_stiffness(stiffness, module.limits))
+            cutoff = DEFAULT_WRENCH_CUTOFF if wrench_cutoff is None else (wrench_cutoff or None)
+            options["wrench_cutoff"] = cutoff
+        else:
+            from contact_skills.rl.policy import PolicyStiffness
+
+            # an unknown checkpoint fails here, before any simulation
+            source = PolicyStiffness(store.get_checkpoint(policy)["path"])
+            condition = "SAC" if condition == "fixed" else condition
+        with engine:
+            out = _execute(store, dmp, module, source, trials, offset, seed, engine, condition,
+                           as_json, policy, options)
+    out.update(workers=workers, executor=executor, ray_address=ray_address)
+
+    def render(c) -> None:
+        n = out["trials"]
+        rows = [["success", out["successes"], f"{100 * out['successes'] / n:.1f}"]]
+        rows += [[kind, k, f"{100 * k / n:.1f}"] for kind, k in out["failures"].items()]
+        c.print(table(f"DMP {dmp} on {task}, {source.label}, offset y {1e3 * offset_y:g} mm, "
+                      f"{n} trials (seed {seed}): success rate {100 * out['success_rate']:.1f} %",
+                      ["outcome", "trials", "%"], rows))
+        ids = out["episode_ids"]
+        c.print(f"episodes {ids[0]}-{ids[-1]} in {db} ({out['seconds']:.1f} s)", markup=False,
+                highlight=False)
+
+    emit(as_json, out, render)
+
+
+def _execute(store: Store, dmp_id: int, task, source, n: int, offset: list[float], seed: int,
+             executor, condition: str, quiet: bool, policy: int | None,
+             options: dict[str, Any]) -> dict[str, Any]:
+    """Run trials ``0 .. n - 1`` of ``task`` under the stiffness ``source`` on ``executor``,
+    storing each episode as it finishes."""
+    from collections import Counter
+
+    from contact_skills.runtime import run_trials
+    from contact_skills.storage.persistence import store_result
+
+    dmp = store.get_dmp(dmp_id)
+    K0 = [float(k) for k in source.initial(task)]
+    ids: dict[int, int] = {}
+    t0 = time.perf_counter()
+
+    def kept() -> str:
+        return f"{len(ids)} of {n} episode(s) stored in {store.path}"
+
+    with ctrl_c(kept), progress_bar(quiet) as progress:
+        job = progress.add_task(f"{task.name} trials", total=n)
+
+        def on_result(r) -> None:
+            ids[r.trial] = store_result(store, r, dmp_id=dmp_id, task=task.name, stiffness=K0,
+                                        offset=offset, condition=condition, policy_id=policy,
+                                        options=options)
+            progress.advance(job)
+
+        results = run_trials(task, dmp, source, range(n), seed=seed, offset=offset,
+                             workers=executor, on_result=on_result, **options)
+    failures = Counter(r.failure for r in results if not r.success)
+    successes = sum(r.success for r in results)
+    return {"trials": n, "successes": successes, "success_rate": successes / n,
+            "failures": dict(failures.most_common()),
+            "episode_ids": [ids[r.trial] for r in results],
+            "dmp": dmp_id, "task": task.name, "stiffness": K0, "offset": offset, "seed": seed,
+            "condition": condition, "policy": policy,
+            "wrench_cutoff": options.get("wrench_cutoff"),
+            "seconds": time.perf_counter() - t0}
+
+
+def _execute_on_robot(dmp_id: int, stiffness: str | None, policy: int | None, n: int,
+                      condition: str, wrench_cutoff: float | None, robot_text: str, ft_text: str,
+                      tcp_text: str, workspace: str | None, max_force: float | None,
+                      force: bool, realtime: bool, db: Path, as_json: bool) -> None:
+    """``execute --robot``: the pre-flight check (unless ``--force``), then ``n`` episodes on the
+    robot, each stored at full rate as it ends (:mod:`contact_skills.hardware.episodes`)."""
+    from collections import Counter
+
+    from contact_skills.core.interruption import InterruptedAtRest
+    from contact_skills.hardware import episodes as hw
+    from contact_skills.runtime import FixedStiffness, get_task
+    from contact_skills.storage.persistence import store_result
+
+    target, sensor = hw.parse_robot(robot_text), hw.parse_ft(ft_text)
+    tcp = tuple(parse_vector(tcp_text, "'--tcp'"))
+    box = None if workspace is None else [float(v) for v in workspace.split(",")]
+    guard = hw.workspace_guard(box, max_force)
+    with open_store(db) as store:
+        task = get_task(store.dmp_info(dmp_id)["task"])
+        skill = store.get_dmp(dmp_id)
+        if policy is None:
+            source = FixedStiffness(parse_stiffness(stiffness, task.limits))
+        else:
+            from contact_skills.rl.policy import PolicyStiffness
+
+            source = PolicyStiffness(store.get_checkpoint(policy)["path"])
+            condition = "SAC" if condition == "fixed" else condition  # as in simulation
+        K0 = [float(k) for k in source.initial(task)]
+        verdict = hw.preflight(skill, task, K0, target.kind, force=force,
+                               policy=policy is not None)
+        episodes: list[int] = []
+        with hw.connect(target, sensor, tcp=tcp, guard=guard, realtime=realtime) as arm:
+            hw.check_start(arm, skill, force=force)
+
+            def keep(ep) -> None:
+                episodes.append(store_result(
+                    store, hw.as_trial_result(ep), dmp_id=dmp_id, task=task.name, stiffness=K0,
+                    offset=[0.0, 0.0, 0.0], condition=condition, policy_id=policy, options=None,
+                    source=target.kind))
+
+            try:
+                runs = hw.run_episodes(arm, skill, task, source, n, on_episode=keep,
+                                       wrench_cutoff=wrench_cutoff or None)
+            except InterruptedAtRest:
+                interrupted(f"{len(episodes)} episode(s) stored ({episodes})")
+            except KeyboardInterrupt:
+                interrupted(f"{len(episodes)} episode(s) stored ({episodes}), not the one "
+                            "the second Ctrl-C ended", twice=True)
+    outcomes = Counter(ep.record.reason or ep.record.outcome.value for ep in runs)
+    out = {"robot": robot_text, "ft": ft_text, "dmp": dmp_id, "task": task.name,
+           "episodes": n, "episode_ids": episodes, "outcomes": dict(outcomes),
+           "check": verdict.verdict, "timing": [ep.timing for ep in runs]}
+    emit(as_json, out, lambda c: c.print(
+       f"{n} episode(s) of DMP {dmp_id} on {robot_text}: {dict(outcomes)}; episodes "
+       f"{episodes} in {db}", markup=False, highlight=False))
