@@ -1,11 +1,12 @@
 """``execute``: a DMP on its task at a fixed stiffness or under a trained policy, in simulation
-(trials on an executor) or on a real robot (episodes after the pre-flight check); every episode
-is stored as it finishes."""
+(:func:`_run_simulated`, trials on an executor) or on a real robot (:func:`_run_on_robot`,
+episodes after the pre-flight check); every episode is stored as it finishes."""
 
 from __future__ import annotations
 
 import math
 import time
+from collections import Counter
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
@@ -17,6 +18,7 @@ from contact_skills.cli.common import (
     Engine,
     Json,
     RayAddress,
+    RobotSettings,
     WithForce,
     WithFt,
     WithMaxForce,
@@ -40,34 +42,44 @@ if TYPE_CHECKING:
 
 __all__ = ["execute"]
 
+Dmp = Annotated[int, typer.Option("--dmp", help="DMP id; its demonstration names the task.")]
+Stiffness = Annotated[str | None, typer.Option(
+    "--stiffness", help="Fixed stiffness 'Kp,Ko' (N/m, Nm/rad; isotropic) or six values "
+    "'Kx,Ky,Kz,Krx,Kry,Krz'.")]
+Policy = Annotated[int | None, typer.Option(
+    "--policy", help="Checkpoint id of a trained SAC policy (from 'train') that sets the "
+    "stiffness online, instead of --stiffness.")]
+Trials = Annotated[int, typer.Option("--trials", min=1, help="Number of trials.")]
+OffsetY = Annotated[float, typer.Option(
+    "--offset-y", help="Shift of the base frame along +y in m (the paper's 1 mm test: "
+    "0.001).")]
+GoalOffset = Annotated[str | None, typer.Option(
+    "--goal-offset", help="Re-target the DMP: move its goal by 'dx,dy,dz' m (base frame), "
+    "e.g. to a measured hole position; on axes the demonstration returns to its start the "
+    "whole movement moves.")]
+Seed = Annotated[int, typer.Option(help="Seed of the trials' variation.")]
+Workers = Annotated[int, typer.Option(
+    "--workers", min=1, help="Worker processes (default 1); results do not depend on it.")]
+Condition = Annotated[str, typer.Option(
+    help="Name of the experimental group, stored with each episode.")]
+WrenchCutoff = Annotated[float | None, typer.Option(
+    "--wrench-cutoff", help="Cut-off (Hz) of the first-order low-pass on the measured "
+    "wrench before the admittance controller (default: off, as the paper); 0 is off.")]
+
 
 def execute(
-    dmp: Annotated[int, typer.Option("--dmp", help="DMP id; its demonstration names the task.")],
-    stiffness: Annotated[str | None, typer.Option(
-        "--stiffness", help="Fixed stiffness 'Kp,Ko' (N/m, Nm/rad; isotropic) or six values "
-        "'Kx,Ky,Kz,Krx,Kry,Krz'.")] = None,
-    policy: Annotated[int | None, typer.Option(
-        "--policy", help="Checkpoint id of a trained SAC policy (from 'train') that sets the "
-        "stiffness online, instead of --stiffness.")] = None,
-    trials: Annotated[int, typer.Option("--trials", min=1, help="Number of trials.")] = 100,
-    offset_y: Annotated[float, typer.Option(
-        "--offset-y", help="Shift of the base frame along +y in m (the paper's 1 mm test: "
-        "0.001).")] = 0.0,
-    goal_offset: Annotated[str | None, typer.Option(
-        "--goal-offset", help="Re-target the DMP: move its goal by 'dx,dy,dz' m (base frame), "
-        "e.g. to a measured hole position; on axes the demonstration returns to its start the "
-        "whole movement moves.")] = None,
-    seed: Annotated[int, typer.Option(help="Seed of the trials' variation.")] = 0,
-    workers: Annotated[int, typer.Option(
-        "--workers", min=1, help="Worker processes (default 1); results do not depend on it.")
-    ] = 1,
+    dmp: Dmp,
+    stiffness: Stiffness = None,
+    policy: Policy = None,
+    trials: Trials = 100,
+    offset_y: OffsetY = 0.0,
+    goal_offset: GoalOffset = None,
+    seed: Seed = 0,
+    workers: Workers = 1,
     executor: Engine = "processes",
     ray_address: RayAddress = None,
-    condition: Annotated[str, typer.Option(
-        help="Name of the experimental group, stored with each episode.")] = "fixed",
-    wrench_cutoff: Annotated[float | None, typer.Option(
-        "--wrench-cutoff", help="Cut-off (Hz) of the first-order low-pass on the measured "
-        "wrench before the admittance controller (default: off, as the paper); 0 is off.")] = None,
+    condition: Condition = "fixed",
+    wrench_cutoff: WrenchCutoff = None,
     robot: WithRobot = None,
     ft: WithFt = "robot",
     tcp: WithTcp = "0,0,0",
@@ -88,6 +100,42 @@ def execute(
     terminated by which state element, error by which libfranka error, or finished without
     completing the task.
     """
+    _check_options(stiffness, policy, offset_y, wrench_cutoff)
+    if robot is not None:
+        robot_settings = RobotSettings.parse(robot, ft, tcp, workspace, max_force, realtime)
+        return _execute_on_robot(dmp, stiffness, policy, trials, condition, wrench_cutoff,
+                                 robot_settings, force, db, as_json)
+    offset = [0.0, float(offset_y), 0.0]
+    retarget = None if goal_offset is None else parse_vector(goal_offset, "'--goal-offset'")
+    engine = executor_from_options(executor, workers, ray_address)
+    from contact_skills.control.filters import DEFAULT_WRENCH_CUTOFF
+    from contact_skills.runtime import get_task
+
+    with open_store(db) as store:
+        task = store.dmp_info(dmp)["task"]
+        try:
+            module = get_task(task)
+        except ValueError as e:
+            raise ValueError(f"DMP {dmp} was fitted to a {task!r} demonstration: {e}") from None
+        options: dict[str, Any] = {} if retarget is None else {"goal_offset": retarget}
+        source = _stiffness_source(store, module, stiffness, policy)
+        if policy is None:
+            cutoff = DEFAULT_WRENCH_CUTOFF if wrench_cutoff is None else (wrench_cutoff or None)
+            options["wrench_cutoff"] = cutoff
+        else:
+            condition = "SAC" if condition == "fixed" else condition
+        with engine:
+            out = _run_simulated(store, dmp, module, source, trials, offset, seed, engine,
+                                 condition, as_json, policy, options)
+    out.update(workers=workers, executor=executor, ray_address=ray_address)
+    title = (f"DMP {dmp} on {task}, {source.label}, offset y {1e3 * offset_y:g} mm, "
+             f"{trials} trials (seed {seed}): success rate {100 * out['success_rate']:.1f} %")
+    emit(as_json, out, lambda c: _render_trials(c, out, title, db))
+
+
+def _check_options(stiffness: str | None, policy: int | None, offset_y: float,
+                   wrench_cutoff: float | None) -> None:
+    """The options' consistency and formats, before the database is opened."""
     if (stiffness is None) == (policy is None):
         raise typer.BadParameter("give exactly one of --stiffness and --policy",
                                  param_hint="'--stiffness' / '--policy'")
@@ -101,58 +149,35 @@ def execute(
     if wrench_cutoff is not None and not (math.isfinite(wrench_cutoff) and wrench_cutoff >= 0):
         raise typer.BadParameter(f"must be >= 0 Hz, got {wrench_cutoff}",
                                  param_hint="'--wrench-cutoff'")
-    if robot is not None:
-        return _execute_on_robot(dmp, stiffness, policy, trials, condition, wrench_cutoff, robot,
-                                 ft, tcp, workspace, max_force, force, realtime, db, as_json)
-    offset = [0.0, float(offset_y), 0.0]
-    retarget = None if goal_offset is None else parse_vector(goal_offset, "'--goal-offset'")
-    engine = executor_from_options(executor, workers, ray_address)
-    from contact_skills.control.filters import DEFAULT_WRENCH_CUTOFF
-    from contact_skills.runtime import FixedStiffness, get_task
-
-    with open_store(db) as store:
-        task = store.dmp_info(dmp)["task"]
-        try:
-            module = get_task(task)
-        except ValueError as e:
-            raise ValueError(f"DMP {dmp} was fitted to a {task!r} demonstration: {e}") from None
-        options: dict[str, Any] = {} if retarget is None else {"goal_offset": retarget}
-        if policy is None:
-            source = FixedStiffness(parse_stiffness(stiffness, module.limits))
-            cutoff = DEFAULT_WRENCH_CUTOFF if wrench_cutoff is None else (wrench_cutoff or None)
-            options["wrench_cutoff"] = cutoff
-        else:
-            from contact_skills.rl.policy import PolicyStiffness
-
-            # an unknown checkpoint fails here, before any simulation
-            source = PolicyStiffness(store.get_checkpoint(policy)["path"])
-            condition = "SAC" if condition == "fixed" else condition
-        with engine:
-            out = _execute(store, dmp, module, source, trials, offset, seed, engine, condition,
-                           as_json, policy, options)
-    out.update(workers=workers, executor=executor, ray_address=ray_address)
-
-    def render(c) -> None:
-        n = out["trials"]
-        rows = [["success", out["successes"], f"{100 * out['successes'] / n:.1f}"]]
-        rows += [[kind, k, f"{100 * k / n:.1f}"] for kind, k in out["failures"].items()]
-        c.print(table(f"DMP {dmp} on {task}, {source.label}, offset y {1e3 * offset_y:g} mm, "
-                      f"{n} trials (seed {seed}): success rate {100 * out['success_rate']:.1f} %",
-                      ["outcome", "trials", "%"], rows))
-        ids = out["episode_ids"]
-        c.print(f"episodes {ids[0]}-{ids[-1]} in {db} ({out['seconds']:.1f} s)", markup=False,
-                highlight=False)
-
-    emit(as_json, out, render)
 
 
-def _execute(store: Store, dmp_id: int, task, source, n: int, offset: list[float], seed: int,
-             executor, condition: str, quiet: bool, policy: int | None,
-             options: dict[str, Any]) -> dict[str, Any]:
+def _stiffness_source(store: Store, task, stiffness: str | None, policy: int | None):
+    """``--stiffness`` within the task's gain limits, or ``--policy``'s checkpoint (an unknown
+    one fails here, before any simulation or motion)."""
+    from contact_skills.runtime import FixedStiffness
+
+    if policy is None:
+        return FixedStiffness(parse_stiffness(stiffness, task.limits))
+    from contact_skills.rl.policy import PolicyStiffness
+
+    return PolicyStiffness(store.get_checkpoint(policy)["path"])
+
+
+def _render_trials(c, out: dict[str, Any], title: str, db: Path) -> None:
+    n = out["trials"]
+    rows = [["success", out["successes"], f"{100 * out['successes'] / n:.1f}"]]
+    rows += [[kind, k, f"{100 * k / n:.1f}"] for kind, k in out["failures"].items()]
+    c.print(table(title, ["outcome", "trials", "%"], rows))
+    ids = out["episode_ids"]
+    c.print(f"episodes {ids[0]}-{ids[-1]} in {db} ({out['seconds']:.1f} s)", markup=False,
+            highlight=False)
+
+
+def _run_simulated(store: Store, dmp_id: int, task, source, n: int, offset: list[float],
+                   seed: int, executor, condition: str, quiet: bool, policy: int | None,
+                   options: dict[str, Any]) -> dict[str, Any]:
     """Run trials ``0 .. n - 1`` of ``task`` under the stiffness ``source`` on ``executor``,
     storing each episode as it finishes."""
-    from collections import Counter
-
     from contact_skills.runtime import run_trials
     from contact_skills.storage.persistence import store_result
 
@@ -187,57 +212,59 @@ def _execute(store: Store, dmp_id: int, task, source, n: int, offset: list[float
 
 
 def _execute_on_robot(dmp_id: int, stiffness: str | None, policy: int | None, n: int,
-                      condition: str, wrench_cutoff: float | None, robot_text: str, ft_text: str,
-                      tcp_text: str, workspace: str | None, max_force: float | None,
-                      force: bool, realtime: bool, db: Path, as_json: bool) -> None:
+                      condition: str, wrench_cutoff: float | None, robot: RobotSettings,
+                      force: bool, db: Path, as_json: bool) -> None:
     """``execute --robot``: the pre-flight check (unless ``--force``), then ``n`` episodes on the
-    robot, each stored at full rate as it ends (:mod:`contact_skills.hardware.episodes`)."""
-    from collections import Counter
-
-    from contact_skills.core.interruption import InterruptedAtRest
+    robot (:func:`_run_on_robot`)."""
     from contact_skills.hardware import episodes as hw
-    from contact_skills.runtime import FixedStiffness, get_task
-    from contact_skills.storage.persistence import store_result
+    from contact_skills.runtime import get_task
 
-    target, sensor = hw.parse_robot(robot_text), hw.parse_ft(ft_text)
-    tcp = tuple(parse_vector(tcp_text, "'--tcp'"))
-    box = None if workspace is None else [float(v) for v in workspace.split(",")]
-    guard = hw.workspace_guard(box, max_force)
     with open_store(db) as store:
         task = get_task(store.dmp_info(dmp_id)["task"])
         skill = store.get_dmp(dmp_id)
-        if policy is None:
-            source = FixedStiffness(parse_stiffness(stiffness, task.limits))
-        else:
-            from contact_skills.rl.policy import PolicyStiffness
-
-            source = PolicyStiffness(store.get_checkpoint(policy)["path"])
+        source = _stiffness_source(store, task, stiffness, policy)
+        if policy is not None:
             condition = "SAC" if condition == "fixed" else condition  # as in simulation
         K0 = [float(k) for k in source.initial(task)]
-        verdict = hw.preflight(skill, task, K0, target.kind, force=force,
+        verdict = hw.preflight(skill, task, K0, robot.target.kind, force=force,
                                policy=policy is not None)
-        episodes: list[int] = []
-        with hw.connect(target, sensor, tcp=tcp, guard=guard, realtime=realtime) as arm:
-            hw.check_start(arm, skill, force=force)
-
-            def keep(ep) -> None:
-                episodes.append(store_result(
-                    store, hw.as_trial_result(ep), dmp_id=dmp_id, task=task.name, stiffness=K0,
-                    offset=[0.0, 0.0, 0.0], condition=condition, policy_id=policy, options=None,
-                    source=target.kind))
-
-            try:
-                runs = hw.run_episodes(arm, skill, task, source, n, on_episode=keep,
-                                       wrench_cutoff=wrench_cutoff or None)
-            except InterruptedAtRest:
-                interrupted(f"{len(episodes)} episode(s) stored ({episodes})")
-            except KeyboardInterrupt:
-                interrupted(f"{len(episodes)} episode(s) stored ({episodes}), not the one "
-                            "the second Ctrl-C ended", twice=True)
+        runs, episodes = _run_on_robot(store, robot, dmp_id, skill, task, source, n, K0,
+                                       condition, policy, wrench_cutoff, force)
     outcomes = Counter(ep.record.reason or ep.record.outcome.value for ep in runs)
-    out = {"robot": robot_text, "ft": ft_text, "dmp": dmp_id, "task": task.name,
+    out = {"robot": robot.robot, "ft": robot.ft, "dmp": dmp_id, "task": task.name,
            "episodes": n, "episode_ids": episodes, "outcomes": dict(outcomes),
            "check": verdict.verdict, "timing": [ep.timing for ep in runs]}
     emit(as_json, out, lambda c: c.print(
-       f"{n} episode(s) of DMP {dmp_id} on {robot_text}: {dict(outcomes)}; episodes "
-       f"{episodes} in {db}", markup=False, highlight=False))
+        f"{n} episode(s) of DMP {dmp_id} on {robot.robot}: {dict(outcomes)}; episodes "
+        f"{episodes} in {db}", markup=False, highlight=False))
+
+
+def _run_on_robot(store: Store, robot: RobotSettings, dmp_id: int, skill, task, source, n: int,
+                  K0: list[float], condition: str, policy: int | None,
+                  wrench_cutoff: float | None, force: bool) -> tuple[list, list[int]]:
+    """Connect, check that the arm is at the skill's start (unless ``force``), and run ``n``
+    episodes, each stored at full rate as it ends (:mod:`contact_skills.hardware.episodes`);
+    the episodes and their ids. Ctrl-C: one line with what was stored, exit 130."""
+    from contact_skills.core.interruption import InterruptedAtRest
+    from contact_skills.hardware import episodes as hw
+    from contact_skills.storage.persistence import store_result
+
+    episodes: list[int] = []
+    with robot.connect() as arm:
+        hw.check_start(arm, skill, force=force)
+
+        def keep(ep) -> None:
+            episodes.append(store_result(
+                store, hw.as_trial_result(ep), dmp_id=dmp_id, task=task.name, stiffness=K0,
+                offset=[0.0, 0.0, 0.0], condition=condition, policy_id=policy, options=None,
+                source=robot.target.kind))
+
+        try:
+            runs = hw.run_episodes(arm, skill, task, source, n, on_episode=keep,
+                                   wrench_cutoff=wrench_cutoff or None)
+        except InterruptedAtRest:
+            interrupted(f"{len(episodes)} episode(s) stored ({episodes})")
+        except KeyboardInterrupt:
+            interrupted(f"{len(episodes)} episode(s) stored ({episodes}), not the one "
+                        "the second Ctrl-C ended", twice=True)
+    return runs, episodes
