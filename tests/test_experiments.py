@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from contact_skills.core.provenance import provenance, provenance_line
-from contact_skills.experiments import report
+from contact_skills.experiments import report, statistics
 from contact_skills.experiments.pipeline import (
     SAC_VARIANTS,
     BackgroundTraining,
@@ -163,13 +163,14 @@ def test_the_difference_interval_is_newcombe_s():
     """Newcombe (1998), method 10, his examples 56/70 - 48/80 and 9/10 - 3/10; symmetric
     under swapping the two rates; and a difference as large as the test trials' gives one
     that excludes 0 only when it should."""
-    assert report.difference_interval(56, 70, 48, 80) == pytest.approx((0.0524, 0.3339),
-                                                                       abs=5e-5)
-    assert report.difference_interval(9, 10, 3, 10) == pytest.approx((0.1705, 0.8090), abs=5e-5)
-    lo, hi = report.difference_interval(85, 100, 96, 100)
-    assert (lo, hi) == pytest.approx(tuple(-x for x in report.difference_interval(96, 100, 85,
-                                                                                 100))[::-1])
-    assert hi < 0 < report.difference_interval(96, 100, 90, 100)[1]
+    assert statistics.difference_interval(56, 70, 48, 80) == pytest.approx((0.0524, 0.3339),
+                                                                           abs=5e-5)
+    assert statistics.difference_interval(9, 10, 3, 10) == pytest.approx((0.1705, 0.8090),
+                                                                         abs=5e-5)
+    lo, hi = statistics.difference_interval(85, 100, 96, 100)
+    swapped = statistics.difference_interval(96, 100, 85, 100)
+    assert (lo, hi) == pytest.approx(tuple(-x for x in swapped)[::-1])
+    assert hi < 0 < statistics.difference_interval(96, 100, 90, 100)[1]
 
 
 def test_a_row_s_spread_across_demonstrations_needs_two_demonstrations():
@@ -197,12 +198,12 @@ def _flags(blocks):
 def test_paired_counts_pair_each_training_seed_with_the_baseline_s_trials():
     base = [True, False, False, True]
     sac = [True, True, False, False] + [True, True, True, True]  # two seeds on those trials
-    a, b = report.paired_trials(_flags([(0, sac[:4]), (0, sac[4:])]), _flags([(0, base)]))
+    a, b = statistics.paired_trials(_flags([(0, sac[:4]), (0, sac[4:])]), _flags([(0, base)]))
     assert (a, b) == (sac, base + base)
-    assert report.paired_counts(a, b) == (1 + 2, 1 + 0, 8)
+    assert statistics.paired_counts(a, b) == (1 + 2, 1 + 0, 8)
     with pytest.raises(ValueError, match="equal lengths"):
-        report.paired_counts(sac[:3], base)
-    assert report.paired_trials({}, _flags([(0, base)])) == ([], [])
+        statistics.paired_counts(sac[:3], base)
+    assert statistics.paired_trials({}, _flags([(0, base)])) == ([], [])
 
 
 def test_paired_trials_pair_trials_of_the_same_demonstration_only():
@@ -210,10 +211,10 @@ def test_paired_trials_pair_trials_of_the_same_demonstration_only():
     SAC's trials on the second are left out, not paired with the first's."""
     sac = _flags([(0, [True, False]), (1, [True, True]), (0, [False, False]), (1, [True, False])])
     base = _flags([(0, [False, True])])
-    assert report.paired_trials(sac, base) == ([True, False, False, False],
-                                               [False, True, False, True])
+    assert statistics.paired_trials(sac, base) == ([True, False, False, False],
+                                                   [False, True, False, True])
     both = _flags([(0, [False, True]), (1, [True, True])])
-    assert report.paired_trials(sac, both)[1] == [False, True, True, True] * 2
+    assert statistics.paired_trials(sac, both)[1] == [False, True, True, True] * 2
 
 
 @pytest.mark.parametrize("a_only, b_only", [(11, 0), (17, 1), (3, 4), (0, 0), (40, 25)])
@@ -221,7 +222,7 @@ def test_the_sign_test_is_scipy_s_exact_binomial_test(a_only, b_only):
     from scipy.stats import binomtest
 
     want = 1.0 if a_only + b_only == 0 else binomtest(a_only, a_only + b_only).pvalue
-    assert report.sign_test(a_only, b_only) == pytest.approx(want, rel=1e-9)
+    assert statistics.sign_test(a_only, b_only) == pytest.approx(want, rel=1e-9)
 
 
 def test_the_verdict_pairs_sac_with_the_baseline_trial_by_trial(tmp_path):

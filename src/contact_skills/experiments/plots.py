@@ -30,7 +30,8 @@ import numpy as np
 from matplotlib.lines import Line2D
 from numpy.typing import ArrayLike
 
-from contact_skills.experiments.report import knob_value, wilson
+from contact_skills.experiments.report import knob_value
+from contact_skills.experiments.statistics import wilson
 from contact_skills.storage.persistence import CONTACT_FORCE
 
 __all__ = [

@@ -16,9 +16,16 @@ from pathlib import Path
 from typing import Any
 
 from contact_skills.core.provenance import provenance_line
+from contact_skills.experiments.statistics import (
+    difference_interval,
+    paired_counts,
+    paired_trials,
+    sign_test,
+    wilson,
+)
 
 __all__ = ["PAPER_PEG", "PAPER_STRIP", "errors_split", "knob_value", "summary_paragraph",
-           "table_rows", "wilson", "write_fidelity_report", "write_report"]
+           "table_rows", "write_fidelity_report", "write_report"]
 
 PAPER_PEG = {100: 0.92, 1_000: 0.79, 10_000: 0.50}
 """Table I, peg-in-hole: success by basis count (100 trials each)."""
@@ -27,69 +34,6 @@ PAPER_STRIP = {"original": {"low": 0.00, "middle": 0.72, "high": 0.96, "SAC": 0.
 """Table I, adhesive strip: success per method, original and with the 1 mm shift."""
 _METHODS = ("low", "middle", "high", "SAC")
 _STIFF = {"low": "(50, 0.5)", "middle": "(605, 13)", "high": "(2000, 40)", "SAC": ""}
-
-
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """95 % Wilson score interval of ``k`` successes in ``n`` trials."""
-    if n <= 0:
-        return float("nan"), float("nan")
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return max(0.0, c - h), min(1.0, c + h)
-
-
-def difference_interval(k1: int, n1: int, k2: int, n2: int,
-                        z: float = 1.96) -> tuple[float, float]:
-    """95 % interval of the difference of two success rates, ``k1/n1 - k2/n2``: Newcombe's
-    hybrid score interval from the two :func:`wilson` intervals (Newcombe 1998, *Statistics in
-    Medicine* 17, method 10). Unpaired, so conservative for rates on the same trials."""
-    if n1 <= 0 or n2 <= 0:
-        return float("nan"), float("nan")
-    p1, p2 = k1 / n1, k2 / n2
-    (l1, u1), (l2, u2) = wilson(k1, n1, z), wilson(k2, n2, z)
-    d = p1 - p2
-    return (d - math.sqrt((p1 - l1) ** 2 + (u2 - p2) ** 2),
-            d + math.sqrt((u1 - p1) ** 2 + (p2 - l2) ** 2))
-
-
-def paired_counts(a: Sequence[bool], b: Sequence[bool]) -> tuple[int, int, int]:
-    """Of the trial pairs ``(a[i], b[i])``, how many only ``a`` succeeded in, how many only
-    ``b``, and how many pairs there are."""
-    if len(a) != len(b):
-        raise ValueError(f"paired trials need equal lengths, got {len(a)} and {len(b)}")
-    a_only = sum(x and not y for x, y in zip(a, b, strict=True))
-    b_only = sum(y and not x for x, y in zip(a, b, strict=True))
-    return a_only, b_only, len(a)
-
-
-def paired_trials(a: Mapping[str, Any], b: Mapping[str, Any]) -> tuple[list[bool], list[bool]]:
-    """Two rows' trial successes, paired: trial ``i`` of a demonstration in ``a`` with trial
-    ``i`` of the same demonstration in ``b``. A row's ``trial_successes`` run in the order of its
-    ``per_demo`` blocks; a SAC row has one block per training seed and demonstration, each paired
-    with the baseline's block of that demonstration, and a demonstration the baseline did not run
-    on (``baseline_demos``) is left out. Empty if either row lacks its trials' successes."""
-    def blocks(row: Mapping[str, Any]) -> list[tuple[int, list[bool]]]:
-        flags, out, i = list(row.get("trial_successes", ())), [], 0
-        for d in row.get("per_demo", ()):
-            out.append((d["demo_seed"], flags[i:i + d["n"]]))
-            i += d["n"]
-        return out if flags and i == len(flags) else []
-
-    theirs = dict(blocks(b))
-    pairs = [(mine, theirs[demo]) for demo, mine in blocks(a)
-             if len(theirs.get(demo, ())) == len(mine)]
-    return ([x for mine, _ in pairs for x in mine], [y for _, other in pairs for y in other])
-
-
-def sign_test(a_only: int, b_only: int) -> float:
-    """Exact two-sided sign test (McNemar's exact test) of the discordant pairs: the chance of a
-    split at least this uneven if either side were as likely to win each pair."""
-    n, m = a_only + b_only, min(a_only, b_only)
-    if n == 0:
-        return 1.0
-    return min(1.0, 2 * sum(math.comb(n, i) for i in range(m + 1)) / 2 ** n)
 
 
 def _pct(x: float) -> str:
@@ -731,10 +675,19 @@ def write_report(results: Mapping[str, Any], out_dir: str | Path) -> Path:
     results dictionary; figure paths in ``results["figures"]`` are relative to ``out_dir``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    text = "\n\n".join([_opening(results), _paper_figures(results), _beyond_paper(results),
+                        _closing(results)])
+    path = out / "report.md"
+    path.write_text(text)
+    return path
+
+
+def _opening(results: Mapping[str, Any]) -> str:
+    """The report's title, Table I with the summary of how it compares, and the failures."""
     quick = results["settings"]["quick"]
     title = "# Reproduction of Table I" + (" (smoke run: quick mode, smaller counts)"
                                            if quick else "")
-    text = f"""{title}
+    return f"""{title}
 
 {provenance_line(results.get("provenance"))}
 
@@ -748,9 +701,12 @@ interval).
 
 ## Failures per condition
 
-{_failures(results)}
+{_failures(results)}"""
 
-## Figures
+
+def _paper_figures(results: Mapping[str, Any]) -> str:
+    """The paper's figures, ours (Figs. 4-7)."""
+    return f"""## Figures
 
 ### DMPs of the peg-in-hole demonstration (paper Figs. 4, 5)
 
@@ -768,9 +724,13 @@ interval).
 
 {_fig(results, "sac_force_error", "F_ext - F_d in y, original and 1 mm offset")}
 
-{_fig(results, "sac_kp_xyz", "K^p in x, y and z, original")}
+{_fig(results, "sac_kp_xyz", "K^p in x, y and z, original")}"""
 
-## Beyond the paper
+
+def _beyond_paper(results: Mapping[str, Any]) -> str:
+    """The sections beyond the paper: the offset sweep, the baselines, the ablation, the
+    sensitivity, the apparent mass, the automatic basis count and the pre-flight checks."""
+    return f"""## Beyond the paper
 
 ### Offset sweep
 
@@ -806,9 +766,12 @@ interval).
 
 {_checks(results)}
 
-{_fig(results, "check", "Pre-flight check: commanded motion as a fraction of the FCI limits")}
+{_fig(results, "check", "Pre-flight check: commanded motion as a fraction of the FCI limits")}"""
 
-## Settings
+
+def _closing(results: Mapping[str, Any]) -> str:
+    """The run's settings and where its time went."""
+    return f"""## Settings
 
 {_settings(results)}
 
@@ -816,6 +779,3 @@ interval).
 
 {_timings(results)}
 """
-    path = out / "report.md"
-    path.write_text(text)
-    return path
