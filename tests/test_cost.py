@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from contact_skills.experiments import cost
-from contact_skills.experiments.pipeline import Settings
+from contact_skills.experiments import Settings, cost
 
 
 def _by_name(settings):

@@ -9,14 +9,10 @@ import pytest
 
 from contact_skills.core.provenance import provenance, provenance_line
 from contact_skills.experiments import report, statistics
-from contact_skills.experiments.pipeline import (
-    SAC_VARIANTS,
-    BackgroundTraining,
-    Settings,
-    _failure,
-    _sac_trainings,
-    condition_name,
-)
+from contact_skills.experiments.background_trainings import BackgroundTraining
+from contact_skills.experiments.conditions import _failure, condition_name
+from contact_skills.experiments.settings import SAC_VARIANTS, Settings
+from contact_skills.experiments.trainings import sac_trainings
 from contact_skills.runtime.trials import failure_label
 
 PAPER_ORDER = {"low": 0.0, "middle": 0.72, "high": 0.96, "SAC": 0.97}
@@ -99,14 +95,14 @@ def test_the_report_says_how_many_sac_trainings_paper_mode_ran(tmp_path, seeds, 
 
 
 def test_report_gives_each_stage_s_cpu_seconds_and_the_time_on_n_cores(tmp_path):
-    from contact_skills.experiments.pipeline import _cpu_summary
+    from contact_skills.experiments.accounting import cpu_summary
     from contact_skills.runtime.executor import CpuUse
 
     res = _results(PAPER_ORDER, {"low": 0.0, "middle": 0.6, "high": 0.7, "SAC": 0.9},
                    {100: 0.9, 1000: 0.8, 10_000: 0.5})
     use = CpuUse(own=4.0, jobs=40.0, elsewhere=38.0, longest=3.0, n_jobs=20)
     res.update(workers=2, timings={"sensitivity": 22.0, "total": 30.0},
-               cpu={"sensitivity": _cpu_summary(use), "total": _cpu_summary(use)})
+               cpu={"sensitivity": cpu_summary(use), "total": cpu_summary(use)})
     text = report.write_report(res, tmp_path).read_text()
     assert "## Where the time went" in text and "Wall time:" not in text
     assert ("| stage | wall s | CPU s | in jobs | jobs | reused CPU s | reused jobs | on 1 core "
@@ -120,14 +116,14 @@ def test_the_time_table_counts_the_reused_trials_in_the_prediction(tmp_path):
     """A resumed stage that ran 10 jobs now (20 CPU-s) and reused 30 stored ones (60 CPU-s, 2
     of them without a figure): the prediction is that of all 40 jobs, and the table says
     that 2 were left out."""
-    from contact_skills.experiments.pipeline import _cpu_summary
+    from contact_skills.experiments.accounting import cpu_summary
     from contact_skills.runtime.executor import CpuUse
 
     res = _results(PAPER_ORDER, PAPER_ORDER, {100: 0.9, 1000: 0.8, 10_000: 0.5})
     use = CpuUse(own=4.0, jobs=20.0, elsewhere=20.0, longest=3.0, n_jobs=10, reused=60.0,
                  n_reused=30, n_unknown=2)
     res.update(workers=2, timings={"sensitivity": 22.0, "total": 30.0},
-               cpu={"sensitivity": _cpu_summary(use), "total": _cpu_summary(use)})
+               cpu={"sensitivity": cpu_summary(use), "total": cpu_summary(use)})
     text = report.write_report(res, tmp_path).read_text()
     # serial 4 CPU-s; 80 CPU-s of jobs: 4 + 80 / N, never below 4 + 3
     assert "| sensitivity | 22 | 24 | 20 | 10 | 60 | 30 (2 without) | 84 | 44 | 14 | 7 |" in text
@@ -139,15 +135,15 @@ def test_reused_trainings_count_in_the_background_row_and_the_total():
     """A background training that spent 100 CPU-s now beside two reused runs, one stored at
     50 CPU-s and one from before the figures were kept: 150 on any number of cores, the unknown
     one said; the total takes it as one serial job of 150."""
-    from contact_skills.experiments.pipeline import _background_cpu, _cpu_summary
+    from contact_skills.experiments.accounting import background_cpu, cpu_summary
     from contact_skills.runtime.executor import CpuUse
 
-    row = _background_cpu(100.0, [50.0, None])
+    row = background_cpu(100.0, [50.0, None])
     assert (row["cpu_seconds"], row["reused_seconds"], row["reused_jobs"],
             row["unknown_jobs"]) == (100.0, 50.0, 2, 1)
     assert set(row["predicted"].values()) == {150.0}
-    total = _cpu_summary(CpuUse(own=4.0, jobs=20.0, elsewhere=20.0, longest=3.0, n_jobs=10),
-                         100.0, [50.0, None])
+    total = cpu_summary(CpuUse(own=4.0, jobs=20.0, elsewhere=20.0, longest=3.0, n_jobs=10),
+                        100.0, [50.0, None])
     assert (total["jobs"], total["reused_seconds"], total["unknown_jobs"]) == (11, 50.0, 1)
     assert total["longest_job"] == 150.0 and total["predicted"]["32"] == pytest.approx(154.0)
     assert total["predicted"]["1"] == pytest.approx(4.0 + 20.0 + 100.0 + 50.0)
@@ -358,8 +354,9 @@ def test_reproduce_tiny_budget_twice(tmp_path):
     """Every stage at a tiny budget (minutes; the report holds the timings): every file the
     report names exists; a second run adds nothing;
     a condition missing an episode runs only that trial."""
+    from contact_skills.experiments import BACKGROUND, reproduce
+    from contact_skills.experiments.conditions import Condition, run_condition
     from contact_skills.experiments.knobs import KNOBS
-    from contact_skills.experiments.pipeline import BACKGROUND, Condition, reproduce, run_condition
     from contact_skills.storage.store import Store
 
     db, out = tmp_path / "r.db", tmp_path / "out"
@@ -398,7 +395,7 @@ def test_reproduce_tiny_budget_twice(tmp_path):
     with Store(db) as s:
         counts = s.counts()
         runs = s.connection.execute("SELECT status FROM training_runs").fetchall()
-    assert [r[0] for r in runs] == ["finished"] * len(_sac_trainings(TINY)) == ["finished"] * 4
+    assert [r[0] for r in runs] == ["finished"] * len(sac_trainings(TINY)) == ["finished"] * 4
     reproduce(db, out, settings=TINY)
     # the second run's time table counts the trainings it took from the store at their cost
     stored = [r["cpu_seconds"] for r in Store(db).list_training_runs()]
@@ -455,14 +452,14 @@ def test_sac_seeds_that_would_train_on_the_judged_trials_are_refused_up_front():
 def test_trainings_run_at_once_count_as_that_many_chains():
     """Two trainings at once (150 CPU-s in all, 50 of them stored with a reused run): half of it
     on two cores or more, all of it on one; the total takes them as two jobs of 75."""
-    from contact_skills.experiments.pipeline import _background_cpu, _cpu_summary
+    from contact_skills.experiments.accounting import background_cpu, cpu_summary
     from contact_skills.runtime.executor import CpuUse
 
-    row = _background_cpu(100.0, [50.0], chains=2)
+    row = background_cpu(100.0, [50.0], chains=2)
     assert row["predicted"] == {"1": 150.0, "2": 75.0, "8": 75.0, "32": 75.0}
     assert row["longest_job"] == 75.0
-    total = _cpu_summary(CpuUse(own=4.0, jobs=20.0, elsewhere=20.0, longest=3.0, n_jobs=10),
-                         100.0, [50.0], chains=2)
+    total = cpu_summary(CpuUse(own=4.0, jobs=20.0, elsewhere=20.0, longest=3.0, n_jobs=10),
+                        100.0, [50.0], chains=2)
     assert total["jobs"] == 12 and total["longest_job"] == 75.0
     assert total["predicted"]["32"] == pytest.approx(4.0 + 75.0)
     assert total["predicted"]["1"] == pytest.approx(4.0 + 20.0 + 150.0)
@@ -482,7 +479,7 @@ TWO_TRAININGS = Settings.quick_mode(demo_seeds=(0,), peg_basis=(100,), sac_steps
 @pytest.fixture(scope="module")
 def dmp_store(tmp_path_factory):
     """A store with :data:`TWO_TRAININGS`' demonstrations and DMPs, and their stage's dict."""
-    from contact_skills.experiments.pipeline import stage_dmps
+    from contact_skills.experiments.dmps import stage_dmps
     from contact_skills.storage.store import Store
 
     db = tmp_path_factory.mktemp("dmps") / "dmps.db"
@@ -569,7 +566,7 @@ def test_closing_stops_trainings_that_run_at_once(dmp_store, tmp_path):
         while len({label for label, done, _ in seen if done > 0}) < 2:
             assert time.monotonic() < deadline, seen
             time.sleep(0.5)
-        below = _descendants(training._process.pid)
+        below = _descendants(training._work.pid)
         assert len(below) >= 4  # two learners and their environments, at least
     deadline = time.monotonic() + 15
 
@@ -594,11 +591,11 @@ def test_closing_stops_trainings_that_run_at_once(dmp_store, tmp_path):
 def test_a_background_training_counts_as_one_more_job_of_the_total():
     """The report's total with a training beside the stages: its CPU-seconds added, on one core
     after the rest, on many cores no sooner than the training itself."""
-    from contact_skills.experiments.pipeline import _cpu_summary
+    from contact_skills.experiments.accounting import cpu_summary
     from contact_skills.runtime.executor import CpuUse
 
     rest = CpuUse(own=100.0, jobs=280.0, elsewhere=250.0, longest=5.0, n_jobs=100)
-    alone, beside = _cpu_summary(rest), _cpu_summary(rest, beside=74.0)
+    alone, beside = cpu_summary(rest), cpu_summary(rest, beside=74.0)
     assert beside["cpu_seconds"] == alone["cpu_seconds"] + 74.0 and beside["jobs"] == 101
     assert beside["predicted"]["1"] == alone["predicted"]["1"] + 74.0
     assert beside["predicted"]["2"] == 70.0 + (280.0 + 74.0) / 2
@@ -606,11 +603,11 @@ def test_a_background_training_counts_as_one_more_job_of_the_total():
 
 
 def test_offsets_beyond_the_table_s_run_on_the_first_sweep_demos_demonstrations():
-    from contact_skills.experiments.pipeline import _demos_at
+    from contact_skills.experiments.rows import demos_at
 
     full = Settings()
     assert (full.sweep_demos, full.baseline_demos) == (1, None)
-    assert [_demos_at(full, off) for off in full.sweep_offsets] == [None, 1, None, 1, 1]
-    assert _demos_at(full, 0.0005, demos=3) == 1 and _demos_at(full, 0.001, demos=3) == 3
+    assert [demos_at(full, off) for off in full.sweep_offsets] == [None, 1, None, 1, 1]
+    assert demos_at(full, 0.0005, demos=3) == 1 and demos_at(full, 0.001, demos=3) == 3
     everyone = Settings(sweep_demos=None)
-    assert {_demos_at(everyone, off) for off in everyone.sweep_offsets} == {None}
+    assert {demos_at(everyone, off) for off in everyone.sweep_offsets} == {None}

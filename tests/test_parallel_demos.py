@@ -1,4 +1,4 @@
-"""The demonstrations of a stage recorded in parallel (experiments._demonstrations): the same
+"""The demonstrations of a stage recorded in parallel (experiments.dmps.demonstrations): the same
 demonstration ids and samples, and so the same DMPs, as recorded one by one (slow: four teacher
 demonstrations of the strip, about 30 CPU-seconds)."""
 
@@ -6,7 +6,8 @@ from __future__ import annotations
 
 import pytest
 
-from contact_skills.experiments.pipeline import STRIP, _demonstrations
+from contact_skills.experiments.dmps import demonstrations
+from contact_skills.experiments.settings import STRIP
 from contact_skills.runtime.executor import ProcessExecutor, SerialExecutor
 from contact_skills.storage.store import Store
 
@@ -17,9 +18,9 @@ def test_demonstrations_recorded_in_parallel_are_the_serial_ones(tmp_path):
     fast = {"push_rise_time": 0.05}
     wanted = [(STRIP, 0, None), (STRIP, 1, None), (STRIP, 0, fast), (STRIP, 1, None)]
     with Store(tmp_path / "serial.db") as serial, Store(tmp_path / "parallel.db") as parallel:
-        one_by_one = _demonstrations(serial, wanted, SerialExecutor(), lambda *a: None)
+        one_by_one = demonstrations(serial, wanted, SerialExecutor(), lambda *a: None)
         with ProcessExecutor(2) as pool:
-            together = _demonstrations(parallel, wanted, pool, lambda *a: None)
+            together = demonstrations(parallel, wanted, pool, lambda *a: None)
         assert one_by_one == together == [1, 2, 3, 2]
         for i in sorted(set(together)):
             a, b = serial.get_demonstration(i), parallel.get_demonstration(i)
@@ -28,5 +29,5 @@ def test_demonstrations_recorded_in_parallel_are_the_serial_ones(tmp_path):
                 assert getattr(a, name).tobytes() == getattr(b, name).tobytes(), name
         assert "teacher" in serial.get_demonstration(3).meta
         # found again, not recorded again
-        assert _demonstrations(parallel, wanted, SerialExecutor(), lambda *a: None) == together
+        assert demonstrations(parallel, wanted, SerialExecutor(), lambda *a: None) == together
         assert parallel.counts()["demonstrations"] == 3

@@ -9,7 +9,7 @@ from rich.console import Console
 from rich.progress import Progress
 
 from contact_skills.cli.app import _eta, _StageBars
-from contact_skills.experiments.pipeline import TRIALS
+from contact_skills.experiments import TRIALS
 
 
 def _display(clock: list[float]) -> tuple[Progress, io.StringIO]:
@@ -87,7 +87,7 @@ def test_a_batch_s_stage_bar_has_an_eta_and_queued_conditions_no_bar_yet():
 def test_background_work_keeps_its_bar_across_stages_and_may_report_from_another_thread():
     import threading
 
-    from contact_skills.experiments.pipeline import BACKGROUND
+    from contact_skills.experiments import BACKGROUND
 
     clock = [0.0]
     progress, _ = _display(clock)

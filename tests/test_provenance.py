@@ -68,9 +68,8 @@ def test_a_result_without_a_record_says_so():
 
 
 def test_the_cost_and_convergence_reports_open_with_it(tmp_path):
+    from contact_skills.experiments import Settings, cost
     from contact_skills.experiments import convergence as C
-    from contact_skills.experiments import cost
-    from contact_skills.experiments.pipeline import Settings
 
     measured = {"cpu_per_trial": {"peg-in-hole": 1.0, "adhesive-strip": 2.0},
                 "cpu_per_step": 0.01, "sample": 2, "train_steps": 200}

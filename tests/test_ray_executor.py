@@ -36,7 +36,7 @@ import pytest
 import contact_skills
 from contact_skills.core.demonstration import Demonstration
 from contact_skills.dmp import ContactDMP
-from contact_skills.experiments.pipeline import Settings
+from contact_skills.experiments import Settings
 from contact_skills.runtime import EpisodeRecord, FixedStiffness, TrialResult, run_trials
 from contact_skills.runtime.engines import make_executor
 from contact_skills.runtime.executor import ProcessExecutor
@@ -452,15 +452,16 @@ def stopped_run(nodes, tmp_path_factory):
     """``(store, DMPs as the DMP stage gives them, run directory)``: the strip's DMP and seed 1's
     run stopped at its checkpoint of step 100, trained here without an environment process (no
     fork of this process, which Ray's threads run in)."""
-    from contact_skills.experiments.pipeline import STRIP, _demonstrations, _dmp, _quiet, _sac_dmp
+    from contact_skills.experiments.dmps import demonstrations, fitted_dmp, sac_dmp
+    from contact_skills.experiments.settings import STRIP, quiet
     from contact_skills.rl.train import train
     from contact_skills.storage.store import Store
 
     settings, root = SAC, tmp_path_factory.mktemp("trainings")
     db = root / "stopped.db"
     with Store(db) as store:
-        [demo_id] = _demonstrations(store, [(STRIP, 0, None)], 1, _quiet)
-        dmp_id, _ = _dmp(store, demo_id, settings.strip_basis, _quiet)
+        [demo_id] = demonstrations(store, [(STRIP, 0, None)], 1, quiet)
+        dmp_id, _ = fitted_dmp(store, demo_id, settings.strip_basis, quiet)
         dmps = {STRIP: {"dmps": {str(settings.strip_basis): {"dmp_id": dmp_id}}}}
 
         def stop(info):
@@ -468,7 +469,7 @@ def stopped_run(nodes, tmp_path_factory):
                 raise KeyboardInterrupt
 
         with pytest.raises(KeyboardInterrupt):
-            train(STRIP, _sac_dmp(dmps, settings, STRIP), steps=settings.sac_steps, seed=1,
+            train(STRIP, sac_dmp(dmps, settings, STRIP), steps=settings.sac_steps, seed=1,
                   run_dir=root / "seed1", store=store, checkpoint_every=100, progress=stop,
                   env_kwargs={"wrench_cutoff": settings.wrench_cutoff}, subprocess=False,
                   threads=1)
@@ -489,7 +490,7 @@ def test_reproduce_s_trainings_on_the_cluster_store_the_process_path_s_bit_for_b
 
     import torch  # noqa: F401  (loaded: the process path's process comes from the forkserver)
 
-    from contact_skills.experiments.pipeline import BackgroundTraining
+    from contact_skills.experiments.background_trainings import BackgroundTraining
 
     _, executor = cluster
     stopped, dmps, run_dir = stopped_run

@@ -15,7 +15,8 @@ import pytest
 
 from contact_skills.core.demonstration import Demonstration
 from contact_skills.dmp import ContactDMP
-from contact_skills.experiments.pipeline import Condition, Settings, run_condition, run_conditions
+from contact_skills.experiments import Settings
+from contact_skills.experiments.conditions import Condition, run_condition, run_conditions
 from contact_skills.runtime.executor import MeteredExecutor, ProcessExecutor, SerialExecutor
 from contact_skills.storage.store import Store
 from contact_skills.tasks import peg_in_hole as P

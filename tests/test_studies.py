@@ -25,7 +25,9 @@ def test_a_condition_counts_its_errors_by_whether_the_task_was_done(monkeypatch)
     """The summary of a condition splits its robot errors by the stored ``task_done``: done,
     not done, and episodes stored before results carried it; finished and terminated episodes
     are no errors."""
-    from contact_skills.experiments import pipeline as E
+    from contact_skills.experiments import conditions as E
+    from contact_skills.experiments.rows import aggregate
+    from contact_skills.experiments.settings import Settings
     def row(i, outcome, done, success=False):
         info = {} if done is None else {"task_done": done}
         return {"id": i, "trial": i, "outcome": outcome, "reason": "cartesian_reflex",
@@ -41,10 +43,10 @@ def test_a_condition_counts_its_errors_by_whether_the_task_was_done(monkeypatch)
             return {"n_basis": 100}
 
     cond = E.Condition("K600,13", "peg-in-hole", 1, (600.0,) * 3 + (13.0,) * 3)
-    s = E._summary(_Store(), cond, E.Settings(trials=6), ran=0, seconds=0.0)
+    s = E._summary(_Store(), cond, Settings(trials=6), ran=0, seconds=0.0)
     assert (s["errors_before_task"], s["errors_after_task"], s["errors_task_unknown"]) == (1, 2, 1)
     assert s["successes"] == 1 and s["n"] == 6
-    pooled = E._aggregate([s, s], [0, 1])
+    pooled = aggregate([s, s], [0, 1])
     assert (pooled["errors_before_task"], pooled["errors_after_task"]) == (2, 4)
     assert pooled["errors_task_unknown"] == 2
 

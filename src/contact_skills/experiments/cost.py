@@ -21,13 +21,8 @@ from pathlib import Path
 from typing import Any
 
 from contact_skills.core.provenance import provenance, provenance_line
-from contact_skills.experiments.pipeline import (
-    PEG,
-    STRIP,
-    TABLE_OFFSETS,
-    Settings,
-    _demos_at,
-)
+from contact_skills.experiments.rows import TABLE_OFFSETS, demos_at
+from contact_skills.experiments.settings import PEG, STRIP, Settings
 
 __all__ = ["Stage", "measure", "plan", "predict", "trainings"]
 
@@ -43,7 +38,7 @@ class Stage:
 
 
 def _demos(settings: Settings, offset: float, cap: int | None = None) -> int:
-    n = _demos_at(settings, offset, cap)
+    n = demos_at(settings, offset, cap)
     return len(settings.demo_seeds) if n is None else min(n, len(settings.demo_seeds))
 
 

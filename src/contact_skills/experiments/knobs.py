@@ -2,9 +2,9 @@
 
 Every choice that can decide whether a condition passes is a named parameter with its source,
 chosen before any success rate was looked at; :data:`KNOBS` lists the ones the report's
-sensitivity section (:func:`contact_skills.experiments.pipeline.stage_sensitivity`) sweeps around
-their chosen values, and :func:`apply_knob` turns one knob value into the task and trial options a
-trial runs with.
+sensitivity section (:func:`contact_skills.experiments.sensitivity.stage_sensitivity`) sweeps
+around their chosen values, and :func:`apply_knob` turns one knob value into the task and trial
+options a trial runs with.
 """
 
 from __future__ import annotations
@@ -132,7 +132,8 @@ KNOBS: tuple[Knob, ...] = (
          "force", (STRIP,), (3.0, 7.0, 10.0, 15.0), 7.0,
          "adhesive_strip.TERMINATION (the demonstrations' own replays must pass)"),
 )
-"""The declared knobs of the sensitivity sweep (:func:`stage_sensitivity`)."""
+"""The declared knobs of the sensitivity sweep
+(:func:`~contact_skills.experiments.sensitivity.stage_sensitivity`)."""
 
 
 def knob(key: str) -> Knob:

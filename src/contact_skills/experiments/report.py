@@ -1,10 +1,10 @@
 """``report.md``: the paper's Table I with our numbers beside it, and everything behind them.
 
 :func:`write_report` reads only the results dictionary of
-:func:`contact_skills.experiments.pipeline.reproduce` (also saved as ``results.json``), so a report
-can be rewritten from a saved run. Every sentence that compares us with the paper is computed from
-the numbers (rank orders, 95 % Wilson intervals, the offset's effect per method), none is written in
-advance.
+:func:`contact_skills.experiments.reproduction.reproduce` (also saved as ``results.json``), so a
+report can be rewritten from a saved run. Every sentence that compares us with the paper is
+computed from the numbers (rank orders, 95 % Wilson intervals, the offset's effect per method),
+none is written in advance.
 """
 
 from __future__ import annotations
@@ -671,7 +671,7 @@ Every cell with a failure, and its robot errors before and after the task was do
 
 
 def write_report(results: Mapping[str, Any], out_dir: str | Path) -> Path:
-    """Write ``out_dir/report.md`` from a :func:`~contact_skills.experiments.pipeline.reproduce`
+    """Write ``out_dir/report.md`` from a :func:`~contact_skills.experiments.reproduction.reproduce`
     results dictionary; figure paths in ``results["figures"]`` are relative to ``out_dir``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -5,8 +5,8 @@ that regenerates one results document from a fresh store.
 paper's stiffness, the strip's three stiffnesses at 0 and 1 mm) on every demonstration, with each
 row's robot errors split by whether the task was already done, and the sensitivity cells of the
 task-fidelity knobs (:data:`FIDELITY_KNOBS`) on the first demonstration. It runs the stages of
-:func:`contact_skills.experiments.pipeline.reproduce` that these need and nothing else (no SAC, no
-baselines), so every number of its document comes from this one command.
+:func:`contact_skills.experiments.reproduction.reproduce` that these need and nothing else (no
+SAC, no baselines), so every number of its document comes from this one command.
 """
 
 from __future__ import annotations
@@ -20,20 +20,13 @@ from pathlib import Path
 from typing import Any
 
 from contact_skills.core.provenance import provenance
+from contact_skills.experiments.dmps import stage_dmps
+from contact_skills.experiments.figures import peg_force_figures
+from contact_skills.experiments.fixed_stiffness import stage_peg_sweep, stage_strip_fixed
 from contact_skills.experiments.knobs import KNOBS
-from contact_skills.experiments.pipeline import (
-    PEG,
-    STRIP,
-    Progress,
-    Settings,
-    _json_default,
-    _quiet,
-    peg_force_figures,
-    stage_dmps,
-    stage_peg_sweep,
-    stage_sensitivity,
-    stage_strip_fixed,
-)
+from contact_skills.experiments.reproduction import json_default
+from contact_skills.experiments.sensitivity import stage_sensitivity
+from contact_skills.experiments.settings import PEG, STRIP, Progress, Settings, quiet
 from contact_skills.runtime.engines import make_executor
 from contact_skills.runtime.executor import Executor
 from contact_skills.storage.store import Store
@@ -63,7 +56,7 @@ def task_fidelity(db: str | Path, out_dir: str | Path, *, trials: int = 20,
     settings = Settings(trials=trials, demo_seeds=tuple(demo_seeds), sac_variants=(),
                         sac_peg=False, sensitivity_trials=trials,
                         sensitivity_knobs=tuple(knobs))
-    progress = progress or _quiet
+    progress = progress or quiet
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     timings: dict[str, float] = {}
@@ -93,7 +86,7 @@ def task_fidelity(db: str | Path, out_dir: str | Path, *, trials: int = 20,
                    "timings": timings}
         results["figures"] = timed("figures", lambda: _figures(store, results, out))
     timings["total"] = time.perf_counter() - t_all
-    (out / "results.json").write_text(json.dumps(results, indent=1, default=_json_default))
+    (out / "results.json").write_text(json.dumps(results, indent=1, default=json_default))
     return report.write_fidelity_report(results, out)
 
 

@@ -21,8 +21,8 @@ run; ``f_ext`` states the assumption:
   follow ``F_d``'s fast ripple; the mean deviation, ``F_d / K``, is that of free space (larger
   than in contact).
 - an array (T, 6): a recorded wrench, e.g. the demonstration's own (the automatic basis count of
-  :mod:`contact_skills.experiments.pipeline` replays it), low-passed at ``wrench_cutoff`` Hz as the
-  execution loop does.
+  :mod:`contact_skills.experiments.auto_basis` replays it), low-passed at ``wrench_cutoff`` Hz as
+  the execution loop does.
 
 The commands come from the execution loop itself
 (:class:`~contact_skills.runtime.execution.Execution`, with its admittance controller, gain

@@ -1,0 +1,178 @@
+"""The paper's experiments (Table I, Figs. 4-7) and more beyond it, as resumable stages on a store:
+:func:`reproduce` runs them all, then writes the figures and the report.
+
+Stages (each returns a small JSON-ready dict)
+---------------------------------------------
+1. :func:`~contact_skills.experiments.dmps.stage_dmps`: the demonstrations and their DMPs.
+2. :func:`~contact_skills.experiments.fixed_stiffness.stage_peg_sweep`: the peg with each basis
+   count at ``K^p = 600``, ``K^o = 13``, on every demonstration's DMP
+   (:func:`~contact_skills.experiments.rows.run_row` pools them and reports their spread).
+3. :func:`~contact_skills.experiments.fixed_stiffness.stage_strip_fixed`: the strip at the low,
+   middle and high fixed stiffness, original and shifted 1 mm, on every demonstration.
+4. :func:`~contact_skills.experiments.sac.stage_sac`: SAC trained per training seed, its
+   checkpoint chosen on validation trials and evaluated on the test trials; beyond the paper on
+   the peg too, and its training variants (the ablation).
+5. :func:`~contact_skills.experiments.offset_sweep.stage_offset_sweep` (beyond the paper):
+   success against the offset per method.
+   :func:`~contact_skills.experiments.baseline_stage.stage_baselines` (issue 12): the best
+   constant stiffness and the best threshold schedule, run at every offset.
+6. :func:`~contact_skills.experiments.auto_basis.stage_auto_basis` (the paper's future work):
+   the basis count chosen automatically.
+7. :func:`~contact_skills.experiments.sensitivity.stage_sensitivity` (issue 11): each declared
+   knob (:data:`contact_skills.experiments.knobs.KNOBS`) swept around its chosen value.
+
+Every stage is made of conditions (:mod:`contact_skills.experiments.conditions`): what the store
+has is reused, only the missing trials run. :func:`reproduce` meters the executor, so that each
+stage's CPU-seconds (here and in the workers) are reported beside its wall time, with the time
+predicted on ``N`` cores (:mod:`contact_skills.experiments.accounting`). It starts stage 4's
+trainings in a process of their own once the DMPs exist
+(:class:`~contact_skills.experiments.background_trainings.BackgroundTraining`; with a Ray
+executor, as Ray tasks on the cluster), runs the stages that do not need them (2, 3, the
+baselines, 6, 7) beside them, and the SAC stage and the offset sweep last.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import time
+from collections.abc import Callable
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from contact_skills.core.provenance import provenance
+from contact_skills.experiments.accounting import background_cpu, cpu_summary
+from contact_skills.experiments.apparent_mass import apparent_masses
+from contact_skills.experiments.auto_basis import stage_auto_basis
+from contact_skills.experiments.background_trainings import BackgroundTraining
+from contact_skills.experiments.baseline_stage import stage_baselines
+from contact_skills.experiments.dmps import stage_dmps
+from contact_skills.experiments.figures import write_figures
+from contact_skills.experiments.fixed_stiffness import (
+    stage_peg_sweep,
+    stage_strip_fixed,
+    strip_checks,
+)
+from contact_skills.experiments.knobs import KNOBS
+from contact_skills.experiments.offset_sweep import stage_offset_sweep
+from contact_skills.experiments.sac import stage_sac
+from contact_skills.experiments.sensitivity import stage_sensitivity
+from contact_skills.experiments.settings import PEG, STRIP, Progress, Settings, quiet
+from contact_skills.runtime.engines import make_executor
+from contact_skills.runtime.executor import Executor, MeteredExecutor
+from contact_skills.storage.store import Store
+
+__all__ = ["json_default", "reproduce"]
+
+
+def reproduce(db: str | Path, out_dir: str | Path, quick: bool = False, workers: int = 1,
+              progress: Progress | None = None, settings: Settings | None = None,
+              executor: Executor | None = None, paper: bool = False) -> Path:
+    """Run every stage (reusing what the store has), write the figures and ``report.md``.
+
+    Parameters
+    ----------
+    db
+        The SQLite store (created if missing); everything run is kept in it.
+    out_dir
+        Where ``report.md``, ``results.json``, ``figures/`` and the SAC run directory go.
+    quick
+        :meth:`~contact_skills.experiments.settings.Settings.quick_mode` instead of the full mode
+        (ignored if ``settings``).
+    paper
+        :meth:`~contact_skills.experiments.settings.Settings.paper_mode`: the paper's counts only
+        (ignored if ``settings``; not with ``quick``).
+    workers
+        Worker processes for trials (results do not depend on it).
+    progress
+        ``progress(label, done, total)`` (see :data:`Progress`).
+    settings
+        Explicit settings (e.g. a tiny budget for tests).
+    executor
+        Where the trials run (e.g. a :class:`~contact_skills.runtime.ray_executor.RayExecutor`,
+        which runs the SAC trainings too:
+        :class:`~contact_skills.experiments.background_trainings.BackgroundTraining`); default:
+        ``workers`` processes. The caller closes it.
+
+    Returns
+    -------
+    Path
+        ``out_dir / "report.md"``.
+    """
+    from contact_skills.experiments import report
+    from contact_skills.runtime import get_task
+    from contact_skills.runtime.trials import compile_kernels
+
+    settings = settings or Settings.of_mode(quick, paper)
+    settings.check_sac_seeds()  # before hours of work, not when the SAC stage starts
+    progress = progress or quiet
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    timings: dict[str, float] = {}
+    cpu: dict[str, dict[str, float]] = {}
+    t_all = time.perf_counter()
+    # one executor for the whole run: its worker processes start once, not per condition; metered,
+    # so that each stage's CPU-seconds (here and in the workers) predict its time on N cores
+    engine = MeteredExecutor(executor or make_executor(workers))
+
+    def timed(name: str, fn: Callable[[], Any]) -> Any:
+        t0 = time.perf_counter()
+        progress(f"stage: {name}", 0, 1)
+        with engine.measure() as use:
+            value = fn()
+        timings[name] = time.perf_counter() - t0
+        cpu[name] = cpu_summary(use)
+        progress(f"stage: {name}", 1, 1)
+        return value
+
+    with (Store(db) as store, engine.measure() as whole,
+          engine if executor is None else contextlib.nullcontext()):
+        kw = {"workers": engine, "progress": progress}
+        timed("compiling the kernels", lambda: compile_kernels([get_task(PEG), get_task(STRIP)]))
+        dmps = timed("demonstrations and DMPs", lambda: stage_dmps(store, settings, **kw))
+        with BackgroundTraining(db, dmps, settings, out / "runs", progress,
+                                executor=executor) as training:
+            peg = timed("peg basis sweep", lambda: stage_peg_sweep(store, dmps, settings, **kw))
+            strip = timed("strip fixed stiffness",
+                          lambda: stage_strip_fixed(store, dmps, settings, **kw))
+            base = timed("baselines", lambda: stage_baselines(store, dmps, settings,
+                                                              out / "baselines.json", **kw))
+            auto = timed("automatic basis count",
+                         lambda: stage_auto_basis(store, dmps, settings, **kw))
+            checks = timed("strip pre-flight checks",
+                           lambda: strip_checks(store, dmps, settings))
+            sensitivity = timed("sensitivity",
+                                lambda: stage_sensitivity(store, dmps, settings, **kw))
+            timed("waiting for the SAC training", training.wait)
+        background = "SAC training (in the background from the DMPs on)"
+        timings[background] = training.wall_seconds
+        cpu[background] = background_cpu(training.cpu_seconds, training.reused,
+                                         training.chains)
+        sac = timed("SAC", lambda: stage_sac(store, dmps, settings, out / "runs", **kw))
+        sweep = timed("offset sweep",
+                      lambda: stage_offset_sweep(store, dmps, sac, settings, **kw))
+        masses = timed("apparent mass", apparent_masses)
+        results = {"provenance": provenance(),
+                   "apparent_mass": masses, "settings": asdict(settings), "workers": workers,
+                   "dmps": dmps, "peg": peg,
+                   "strip": strip, "sac": sac, "offset_sweep": sweep, "baselines": base,
+                   "auto_basis": auto,
+                   "strip_checks": checks, "sensitivity": sensitivity,
+                   "knobs": [asdict(k) for k in KNOBS], "timings": timings, "cpu": cpu}
+        figures = timed("figures", lambda: write_figures(store, results, settings, out))
+    timings["total"] = time.perf_counter() - t_all
+    cpu["total"] = cpu_summary(whole, training.cpu_seconds, training.reused, training.chains)
+    results["figures"] = figures
+    (out / "results.json").write_text(json.dumps(results, indent=1, default=json_default))
+    return report.write_report(results, out)
+
+
+def json_default(o: Any) -> Any:
+    if isinstance(o, (np.integer, np.floating, np.bool_)):
+        return o.item()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"{type(o).__name__} is not JSON-serialisable")
