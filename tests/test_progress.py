@@ -8,7 +8,8 @@ import io
 from rich.console import Console
 from rich.progress import Progress
 
-from contact_skills.cli.app import _eta, _StageBars
+from contact_skills.cli.common import _eta
+from contact_skills.cli.stage_bars import StageBars as _StageBars
 from contact_skills.experiments import TRIALS
 
 
