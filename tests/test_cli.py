@@ -459,7 +459,7 @@ def test_show_episode_summary_and_verified_full_record(db):
 
     from contact_skills.dmp import ContactDMP
     from contact_skills.runtime import FixedStiffness, get_task, run_trials
-    from contact_skills.storage.persistence import store_result
+    from contact_skills.storage.persistence import save
 
     task, demo = get_task("peg-in-hole"), recorded("peg-in-hole")
     dmp, K = ContactDMP.fit(demo, 100), (600.0,) * 3 + (13.0,) * 3
@@ -468,10 +468,9 @@ def test_show_episode_summary_and_verified_full_record(db):
     tampered[-1, 0] += 1e-6
     with Store(db) as s:
         dmp_id = s.add_dmp(dmp, s.add_demonstration(demo))
-        kw = {"dmp_id": dmp_id, "task": task.name, "stiffness": K, "offset": (0, 0, 0),
-              "condition": "fixed", "options": {}}
-        good = store_result(s, r, **kw)
-        bad = store_result(s, replace(r, record=replace(r.record, p=tampered)), **kw)
+        r = replace(r, spec=replace(r.spec, dmp_id=dmp_id, condition="fixed"))
+        good = save(s, r)
+        bad = save(s, replace(r, record=replace(r.record, p=tampered)))
 
     out = run_json("show", "--episode", good, "--db", db)
     assert (out["id"], out["task"], out["dmp"], out["trial"], out["seed"]) == (

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from contact_skills.franka.base import FORCE_LIMIT_VIOLATION, WORKSPACE_VIOLATION
-from contact_skills.hardware import episodes as hw
+from contact_skills.hardware import connection as hw
 
 
 def test_robot_and_sensor_targets():

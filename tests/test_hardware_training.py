@@ -319,7 +319,7 @@ def test_a_policys_pre_flight_check_covers_every_stiffness_it_could_reach(tmp_pa
     from typer.testing import CliRunner
 
     from contact_skills.cli.app import app
-    from contact_skills.hardware import episodes as hw
+    from contact_skills.hardware import connection as hw
     from contact_skills.runtime.check import check_dmp, check_stiffness_range
 
     p0, q0 = np.array([0.307, 0.0, 0.49]), np.array([0.0, 1.0, 0.0, 0.0])

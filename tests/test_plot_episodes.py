@@ -86,16 +86,16 @@ def stored(tmp_path_factory):
     """A store with two real compact peg-in-hole episodes (a 100-basis DMP, fixed stiffness)."""
     from contact_skills.dmp import ContactDMP
     from contact_skills.runtime import FixedStiffness, get_task, run_trials
-    from contact_skills.storage.persistence import store_result
+    from contact_skills.storage.persistence import save
 
     db = tmp_path_factory.mktemp("plot") / "cs.db"
     task, demo = get_task("peg-in-hole"), recorded("peg-in-hole")
     dmp, K = ContactDMP.fit(demo, 100), (600.0,) * 3 + (13.0,) * 3
-    results = run_trials(task, dmp, FixedStiffness(K), [0, 1], seed=0)
     with Store(db) as s:
         dmp_id = s.add_dmp(dmp, s.add_demonstration(demo))
-        ids = [store_result(s, r, dmp_id=dmp_id, task=task.name, stiffness=K,
-                            offset=(0, 0, 0), condition="fixed", options={}) for r in results]
+        results = run_trials(task, dmp, FixedStiffness(K), [0, 1], seed=0, dmp_id=dmp_id,
+                             condition="fixed")
+        ids = [save(s, r) for r in results]
     return db, ids, results
 
 

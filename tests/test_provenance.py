@@ -45,9 +45,10 @@ def test_outside_a_checkout_or_without_git_it_is_none(tmp_path, monkeypatch):
     code = ("import json, sys; sys.path.insert(0, sys.argv[1]); "
             "from contact_skills.core import provenance as P; "
             "print(json.dumps({**P.provenance(), 'file': P.__file__}))")
-    pkg = tmp_path / "site" / "contact_skills"
+    pkg = tmp_path / "site" / "contact_skills" / "core"
     pkg.mkdir(parents=True)
     src = Path(P.__file__).parent
+    (pkg.parent / "__init__.py").write_text((src.parent / "__init__.py").read_text())
     for name in ("__init__.py", "provenance.py"):
         (pkg / name).write_text((src / name).read_text())
     done = subprocess.run([sys.executable, "-c", code, str(tmp_path / "site")], cwd=tmp_path,

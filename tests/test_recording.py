@@ -375,7 +375,7 @@ class _Connected:
 
 def test_the_record_command_stores_what_was_recorded(tmp_path, monkeypatch):
     connect = _Connected(GuidedArm())
-    monkeypatch.setattr("contact_skills.hardware.episodes.connect", connect)
+    monkeypatch.setattr("contact_skills.hardware.connection.connect", connect)
     db = tmp_path / "store.db"
     result = CliRunner().invoke(app, [
         "record", "adhesive-strip", "--robot", "fr3:10.0.0.2", "--ft", "robot", "--tcp",
@@ -393,11 +393,11 @@ def test_the_record_command_stores_nothing_after_ctrl_c_or_a_guard_stop(tmp_path
     db = tmp_path / "store.db"
     argv = ["record", "peg-in-hole", "--robot", "fr3:10.0.0.2", "--duration", "1",
             "--db", str(db)]
-    monkeypatch.setattr("contact_skills.hardware.episodes.connect",
+    monkeypatch.setattr("contact_skills.hardware.connection.connect",
                         _Connected(GuidedArm(interrupt_at=20)))
     result = CliRunner().invoke(app, argv)
     assert result.exit_code == 130 and "nothing stored" in result.output
-    monkeypatch.setattr("contact_skills.hardware.episodes.connect",
+    monkeypatch.setattr("contact_skills.hardware.connection.connect",
                         _Connected(GuidedArm(error_at=20)))
     result = CliRunner().invoke(app, argv)
     assert result.exit_code == 1 and WORKSPACE_VIOLATION in result.output

@@ -28,7 +28,7 @@ from contact_skills.cli.app import app
 from contact_skills.core.spatial import quat_rotate
 from contact_skills.franka.fr3 import FR3Robot
 from contact_skills.franka.wrench_calibration import load_wrench_bias
-from contact_skills.hardware import episodes as hw
+from contact_skills.hardware import connection as hw
 from contact_skills.sim.panda import PANDA_Q_REST
 
 pytestmark = ON_FRANKA_SIM  # test_franka_backend.ON_FRANKA_SIM: why

@@ -22,7 +22,7 @@ from contact_skills.franka.wrench_calibration import (
     load_wrench_bias,
 )
 from contact_skills.franka.wrench_source import RobotWrench, robot_wrench_in_tcp
-from contact_skills.hardware.episodes import load_bias, parse_ft
+from contact_skills.hardware.connection import load_bias, parse_ft
 from contact_skills.sim.panda import PANDA_Q_REST
 
 DOWN = np.array([0.0, 1.0, 0.0, 0.0])  # the tool pointing down (180 deg about x)

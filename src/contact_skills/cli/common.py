@@ -27,7 +27,7 @@ from typer.core import TyperGroup
 
 if TYPE_CHECKING:
     from contact_skills.franka.base import Guard
-    from contact_skills.hardware.episodes import RobotTarget, SensorTarget
+    from contact_skills.hardware.connection import RobotTarget, SensorTarget
     from contact_skills.storage.store import Store
 
 __all__ = [
@@ -326,7 +326,7 @@ class RobotSettings:
     def parse(cls, robot: str, ft: str, tcp: str, workspace: str | None = None,
               max_force: float | None = None, realtime: bool = True) -> RobotSettings:
         """From the options' text (``tcp`` ``"x,y,z"``, ``workspace`` six numbers)."""
-        from contact_skills.hardware import episodes as hw
+        from contact_skills.hardware import connection as hw
 
         target, sensor = hw.parse_robot(robot), hw.parse_ft(ft)
         return cls(robot, ft, target, sensor, tuple(parse_vector(tcp, "'--tcp'")),
@@ -337,14 +337,14 @@ class RobotSettings:
            max_force: float | None, realtime: bool) -> RobotSettings:
         """From values, as :data:`~contact_skills.hardware.training.ROBOT_SETTINGS` holds
         them."""
-        from contact_skills.hardware import episodes as hw
+        from contact_skills.hardware import connection as hw
 
         return cls(robot, ft, hw.parse_robot(robot), hw.parse_ft(ft), tuple(tcp),
                    hw.workspace_guard(workspace, max_force), realtime)
 
     def connect(self, **options: Any):
         """The connected backend (a context manager), with the backend's further ``options``."""
-        from contact_skills.hardware import episodes as hw
+        from contact_skills.hardware import connection as hw
 
         return hw.connect(self.target, self.sensor, tcp=self.tcp, guard=self.guard,
                           realtime=self.realtime, **options)

@@ -154,13 +154,11 @@ def _check_options(stiffness: str | None, policy: int | None, offset_y: float,
 def _stiffness_source(store: Store, task, stiffness: str | None, policy: int | None):
     """``--stiffness`` within the task's gain limits, or ``--policy``'s checkpoint (an unknown
     one fails here, before any simulation or motion)."""
-    from contact_skills.runtime import FixedStiffness
+    from contact_skills.runtime import stiffness_source
 
     if policy is None:
-        return FixedStiffness(parse_stiffness(stiffness, task.limits))
-    from contact_skills.rl.policy import PolicyStiffness
-
-    return PolicyStiffness(store.get_checkpoint(policy)["path"])
+        return stiffness_source({"kind": "fixed", "K": parse_stiffness(stiffness, task.limits)})
+    return stiffness_source({"kind": "policy", "checkpoint": store.get_checkpoint(policy)["path"]})
 
 
 def _render_trials(c, out: dict[str, Any], title: str, db: Path) -> None:
@@ -179,7 +177,7 @@ def _run_simulated(store: Store, dmp_id: int, task, source, n: int, offset: list
     """Run trials ``0 .. n - 1`` of ``task`` under the stiffness ``source`` on ``executor``,
     storing each episode as it finishes."""
     from contact_skills.runtime import run_trials
-    from contact_skills.storage.persistence import store_result
+    from contact_skills.storage.persistence import save
 
     dmp = store.get_dmp(dmp_id)
     K0 = [float(k) for k in source.initial(task)]
@@ -193,13 +191,12 @@ def _run_simulated(store: Store, dmp_id: int, task, source, n: int, offset: list
         job = progress.add_task(f"{task.name} trials", total=n)
 
         def on_result(r) -> None:
-            ids[r.trial] = store_result(store, r, dmp_id=dmp_id, task=task.name, stiffness=K0,
-                                        offset=offset, condition=condition, policy_id=policy,
-                                        options=options)
+            ids[r.trial] = save(store, r)
             progress.advance(job)
 
         results = run_trials(task, dmp, source, range(n), seed=seed, offset=offset,
-                             workers=executor, on_result=on_result, **options)
+                             workers=executor, on_result=on_result, dmp_id=dmp_id,
+                             policy_id=policy, condition=condition, **options)
     failures = Counter(r.failure for r in results if not r.success)
     successes = sum(r.success for r in results)
     return {"trials": n, "successes": successes, "success_rate": successes / n,
@@ -216,7 +213,7 @@ def _execute_on_robot(dmp_id: int, stiffness: str | None, policy: int | None, n:
                       force: bool, db: Path, as_json: bool) -> None:
     """``execute --robot``: the pre-flight check (unless ``--force``), then ``n`` episodes on the
     robot (:func:`_run_on_robot`)."""
-    from contact_skills.hardware import episodes as hw
+    from contact_skills.hardware import connection as hw
     from contact_skills.runtime import get_task
 
     with open_store(db) as store:
@@ -228,40 +225,38 @@ def _execute_on_robot(dmp_id: int, stiffness: str | None, policy: int | None, n:
         K0 = [float(k) for k in source.initial(task)]
         verdict = hw.preflight(skill, task, K0, robot.target.kind, force=force,
                                policy=policy is not None)
-        runs, episodes = _run_on_robot(store, robot, dmp_id, skill, task, source, n, K0,
+        runs, episodes = _run_on_robot(store, robot, dmp_id, skill, task, source, n,
                                        condition, policy, wrench_cutoff, force)
-    outcomes = Counter(ep.record.reason or ep.record.outcome.value for ep in runs)
+    outcomes = Counter(r.reason or r.outcome for r in runs)
     out = {"robot": robot.robot, "ft": robot.ft, "dmp": dmp_id, "task": task.name,
            "episodes": n, "episode_ids": episodes, "outcomes": dict(outcomes),
-           "check": verdict.verdict, "timing": [ep.timing for ep in runs]}
+           "check": verdict.verdict, "timing": [r.info["timing"] for r in runs]}
     emit(as_json, out, lambda c: c.print(
         f"{n} episode(s) of DMP {dmp_id} on {robot.robot}: {dict(outcomes)}; episodes "
         f"{episodes} in {db}", markup=False, highlight=False))
 
 
 def _run_on_robot(store: Store, robot: RobotSettings, dmp_id: int, skill, task, source, n: int,
-                  K0: list[float], condition: str, policy: int | None,
-                  wrench_cutoff: float | None, force: bool) -> tuple[list, list[int]]:
+                  condition: str, policy: int | None, wrench_cutoff: float | None,
+                  force: bool) -> tuple[list, list[int]]:
     """Connect, check that the arm is at the skill's start (unless ``force``), and run ``n``
-    episodes, each stored at full rate as it ends (:mod:`contact_skills.hardware.episodes`);
-    the episodes and their ids. Ctrl-C: one line with what was stored, exit 130."""
+    episodes on its rig (:class:`~contact_skills.runtime.franka_rig.FrankaRig`), each stored at
+    full rate as it ends; the results and their ids. Ctrl-C: one line with what was stored,
+    exit 130."""
     from contact_skills.core.interruption import InterruptedAtRest
-    from contact_skills.hardware import episodes as hw
-    from contact_skills.storage.persistence import store_result
+    from contact_skills.hardware import connection as hw
+    from contact_skills.runtime import run_trials
+    from contact_skills.runtime.franka_rig import FrankaRig
+    from contact_skills.storage.persistence import save
 
     episodes: list[int] = []
+    options = {} if not wrench_cutoff else {"wrench_cutoff": wrench_cutoff}
     with robot.connect() as arm:
         hw.check_start(arm, skill, force=force)
-
-        def keep(ep) -> None:
-            episodes.append(store_result(
-                store, hw.as_trial_result(ep), dmp_id=dmp_id, task=task.name, stiffness=K0,
-                offset=[0.0, 0.0, 0.0], condition=condition, policy_id=policy, options=None,
-                source=robot.target.kind))
-
         try:
-            runs = hw.run_episodes(arm, skill, task, source, n, on_episode=keep,
-                                   wrench_cutoff=wrench_cutoff or None)
+            runs = run_trials(task, skill, source, range(n), rig=FrankaRig(arm, robot.target.kind),
+                              on_result=lambda r: episodes.append(save(store, r)),
+                              dmp_id=dmp_id, policy_id=policy, condition=condition, **options)
         except InterruptedAtRest:
             interrupted(f"{len(episodes)} episode(s) stored ({episodes})")
         except KeyboardInterrupt:

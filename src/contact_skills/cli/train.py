@@ -307,7 +307,7 @@ def _train_on_robot(dmp: int | None, steps: int, seed: int, resume: int | None,
     """``train --robot``: the pre-flight check (unless ``--force``), then SAC on the robot
     (:func:`_run_robot_training`), every episode stored at full rate. A resumed run takes its
     robot settings from the run (``given["robot"]`` None: not given)."""
-    from contact_skills.hardware import episodes as hw
+    from contact_skills.hardware import connection as hw
     from contact_skills.hardware.training import run_episode_count
     from contact_skills.runtime import get_task
 
@@ -373,7 +373,7 @@ def _run_robot_training(store: Store, robot: RobotSettings, task, skill, dmp_id:
     (:func:`~contact_skills.hardware.training.train_on_robot` with ``training``'s arguments):
     the run's info and the ids of the episodes stored. Ctrl-C: one line with what was kept and
     how to go on, exit 130."""
-    from contact_skills.hardware import episodes as hw
+    from contact_skills.hardware import connection as hw
     from contact_skills.hardware.training import train_on_robot
     from contact_skills.rl.train import TrainingInterrupted
 

@@ -55,15 +55,14 @@ class Condition:
         """The condition's stiffness source: its policy, its threshold schedule (``schedule``:
         :attr:`~contact_skills.runtime.schedule.ThresholdSchedule.params`; ``stiffness`` is then
         the free-space one) or the fixed ``stiffness``."""
-        from contact_skills.runtime import FixedStiffness, ThresholdSchedule
+        from contact_skills.runtime import stiffness_source
 
         if self.policy_id is not None:
-            from contact_skills.rl.policy import PolicyStiffness
-
-            return PolicyStiffness(store.get_checkpoint(self.policy_id)["path"])
+            return stiffness_source({"kind": "policy",
+                                     "checkpoint": store.get_checkpoint(self.policy_id)["path"]})
         if self.schedule is not None:
-            return ThresholdSchedule(**self.schedule)
-        return FixedStiffness(self.stiffness)
+            return stiffness_source({"kind": "schedule", **self.schedule})
+        return stiffness_source({"kind": "fixed", "K": list(self.stiffness)})
 
     @property
     def name(self) -> str:
@@ -196,21 +195,21 @@ def _run_and_store(store: Store, todo: list[_Pending], settings: Settings, t0: f
     as it arrives, with its condition's context; each condition's ``done`` and ``finished``
     (seconds since ``t0``) advance, and its progress label with them."""
     from contact_skills.runtime.trials import TrialSet, run_trial_sets
-    from contact_skills.storage.persistence import store_result
+    from contact_skills.storage.persistence import save
 
     n, seed = settings.trials, settings.seed
     dmps: dict[int, Any] = {}
     sets = [TrialSet(p.task, dmps.setdefault(p.cond.dmp_id, store.get_dmp(p.cond.dmp_id)),
                      p.cond.source(store), tuple(p.missing), seed,
-                     {**p.options, "offset": (0.0, p.cond.offset_y, 0.0)}) for p in todo]
+                     {**p.options, "offset": (0.0, p.cond.offset_y, 0.0)},
+                     dmp_id=p.cond.dmp_id, policy_id=p.cond.policy_id, condition=p.cond.name)
+            for p in todo]
 
     def on_result(which: int, r) -> None:
         p = todo[which]
-        # the task and options go with the episode: it is stored compact and can be
-        # regenerated at full rate (contact_skills.storage.persistence.regenerate_record)
-        store_result(store, r, dmp_id=p.cond.dmp_id, task=p.task, stiffness=p.cond.stiffness,
-                     offset=(0.0, p.cond.offset_y, 0.0), condition=p.cond.name,
-                     policy_id=p.cond.policy_id, options=p.options, schedule=p.cond.schedule)
+        # the spec goes with the episode: it is stored compact and can be regenerated at full
+        # rate (contact_skills.storage.persistence.regenerate_record)
+        save(store, r)
         p.done += 1
         p.finished = time.perf_counter() - t0
         progress(p.label, p.done, n)

@@ -78,12 +78,11 @@ from contact_skills.storage.store import (
 
 if TYPE_CHECKING:
     from contact_skills.dmp import ContactDMP
-    from contact_skills.runtime.task import Task
 
 __all__ = ["CONTACT_FORCE", "DECIMATION", "EVENT_WINDOW", "RECORD_DTYPE", "SIMULATED",
            "RegenerationError", "atomic_write", "compact_cycles", "load_dmp", "load_record",
            "record_hash", "regenerate_record", "save", "save_dmp",
-           "store_result", "stored_spec", "write_text"]
+           "stored_spec", "write_text"]
 
 
 def atomic_write(path: str | Path, write: Callable[[Path], None]) -> None:
@@ -193,83 +192,6 @@ def save(store: Store, result: TrialResult, *, full_rate: bool | None = None,
         dmp_id=spec.dmp_id, task=spec.task.name, trial=result.trial, outcome=result.outcome,
         success=result.success, seed=result.seed, policy_id=spec.policy_id,
         reason=result.reason or "", stiffness=[float(k) for k in stiffness],
-        offset=float(np.linalg.norm(off)), metadata=metadata, arrays=arrays,
-        full_rate=not (compact and arrays is not None), n_cycles=n_cycles, record_hash=digest,
-        regeneration=regeneration)
-
-
-# TRANSITION (issue 27): store_result and _old_regeneration go once every caller uses save().
-def store_result(store: Store, result: TrialResult, *, dmp_id: int, task: str | Task,
-                 stiffness: ArrayLike, offset: ArrayLike, condition: str,
-                 policy_id: int | None = None, options: Mapping[str, Any] | None = None,
-                 full_rate: bool | None = None, marks: Iterable[int] = (),
-                 source: str = SIMULATED, schedule: Mapping[str, Any] | None = None) -> int:
-    """Store one trial as an episode (one transaction) and return the episode's id.
-
-    Parameters
-    ----------
-    store
-        An open store holding the DMP ``dmp_id``.
-    result
-        The trial; its ``record`` (if kept) becomes the episode's arrays.
-    dmp_id, task
-        The DMP executed and the task (its name, or the task itself when it runs with other
-        than its default parameters: they are kept for the regeneration).
-    stiffness
-        The fixed stiffness (6,) of the run, or the initial one of a policy's (``policy_id``).
-    offset
-        The base-frame shift (3,) in m.
-    condition
-        Name of the experimental group, kept in the metadata.
-    policy_id
-        Checkpoint id of the stiffness policy, ``None`` for a fixed stiffness.
-    options
-        The trial options the trial ran with (the keyword arguments of
-        :func:`~contact_skills.runtime.run_trials` besides ``offset``; ``{}``: the defaults).
-        ``None`` says they are unknown: the episode cannot be regenerated, so it is stored at
-        full rate. An option that cannot be kept faithfully is a ``ValueError`` here, not when
-        the episode is regenerated.
-    full_rate
-        Keep every cycle (``True``) or the compact form (``False``, module docstring); ``None``:
-        compact when the episode can be regenerated (simulated, ``options`` known).
-    marks
-        Cycles to keep at full rate (with :data:`EVENT_WINDOW` on each side) in a compact
-        episode, e.g. where a caller saw something worth a close look.
-    source
-        :data:`SIMULATED`, or the name of the real robot the episode ran on.
-    schedule
-        The :attr:`~contact_skills.runtime.schedule.ThresholdSchedule.params` of a trial run
-        under a threshold schedule (``stiffness`` is then its free-space one), kept in the
-        metadata so that the episode can be regenerated under the same schedule.
-    """
-    off = np.asarray(offset, dtype=float).reshape(3)
-    name = task if isinstance(task, str) else task.name
-    regenerable = source == SIMULATED and options is not None
-    if full_rate is False and not regenerable:
-        raise ValueError("only a simulated episode whose trial options are given can be stored "
-                         "compact: nothing else can re-create the cycles it drops")
-    compact = regenerable if full_rate is None else not full_rate
-    metadata = {"condition": condition, "info": result.info, "verdict": result.verdict,
-                "offset": off.tolist(), "n_basis": int(store.dmp_info(dmp_id)["n_basis"]),
-                "source": source}
-    if schedule is not None:
-        metadata["schedule"] = dict(schedule)
-    if result.cpu_seconds is not None:  # what the trial cost, for a run that reuses it
-        metadata["cpu_seconds"] = float(result.cpu_seconds)
-    regeneration = None if options is None else _old_regeneration(task, options, off)
-    arrays, digest, n_cycles = None, None, None
-    if result.record is not None:
-        arrays = {k: np.asarray(v).astype(RECORD_DTYPE) for k, v in result.record.arrays().items()}
-        digest, n_cycles = record_hash(arrays), len(result.record)
-        if compact:
-            cycles = compact_cycles(result.record, marks)
-            arrays = {"cycle": cycles.astype(np.uint32),
-                      **{k: v[cycles] for k, v in arrays.items()}}
-    return store.add_episode(
-        dmp_id=dmp_id, task=name, trial=result.trial, outcome=result.outcome,
-        success=result.success, seed=result.seed, policy_id=policy_id,
-        reason=result.reason or "", stiffness=[float(k) for k in np.asarray(stiffness, float)
-                                               .reshape(6)],
         offset=float(np.linalg.norm(off)), metadata=metadata, arrays=arrays,
         full_rate=not (compact and arrays is not None), n_cycles=n_cycles, record_hash=digest,
         regeneration=regeneration)
@@ -418,24 +340,6 @@ def _regeneration(spec: EpisodeSpec) -> dict[str, Any]:
         raise ValueError(f"unknown trial options {', '.join(sorted(unknown))}; a trial takes "
                          f"{', '.join(sorted(_TRIAL_OPTIONS - {'offset'}))}")
     kept = {"options": dict(spec.options), "task_params": spec.task.params}
-    encoded = {k: _encode(v, k) for k, v in kept.items()}
-    if _decode(json.loads(json.dumps(encoded))) != kept:
-        raise ValueError(f"the trial settings {kept!r} do not survive being stored")
-    return encoded
-
-
-def _old_regeneration(task: str | Task, options: Mapping[str, Any], offset: NDArray[np.float64]
-                  ) -> dict[str, Any]:
-    """The settings :func:`regenerate_record` needs beyond the episode's columns, checked to
-    decode to exactly what was given."""
-    unknown = set(options) - _TRIAL_OPTIONS
-    if unknown:
-        raise ValueError(f"unknown trial options {', '.join(sorted(unknown))}; a trial takes "
-                         f"{', '.join(sorted(_TRIAL_OPTIONS))}")
-    opts = dict(options)
-    if not np.array_equal(np.asarray(opts.pop("offset", offset), dtype=float).reshape(3), offset):
-        raise ValueError("the trial options' offset differs from the episode's offset")
-    kept = {"options": opts, "task_params": None if isinstance(task, str) else task.params}
     encoded = {k: _encode(v, k) for k, v in kept.items()}
     if _decode(json.loads(json.dumps(encoded))) != kept:
         raise ValueError(f"the trial settings {kept!r} do not survive being stored")

@@ -1,5 +1,4 @@
-"""Running a skill on a real Franka: the robot and sensor from the command line, episodes with
-recovery, the loop's timing kept with each.
+"""Connecting to a real Franka from the command line, and the checks before it moves.
 
 ``--robot fr3:IP`` or ``panda:IP`` selects the backend
 (:class:`~contact_skills.franka.fr3.FR3Robot`,
@@ -7,30 +6,13 @@ recovery, the loop's timing kept with each.
 (its calibration read from the sensor's ``/netftapi2.xml``, or given as
 ``netft:IP,cpf=...,cpt=...``) and ``--ft robot`` the robot's own external-wrench estimate
 (``robot,calibration=FILE``: less its pose-dependent bias, from ``contact-skills robot calibrate``;
-:mod:`~contact_skills.franka.wrench_calibration`).
+:mod:`~contact_skills.franka.wrench_calibration`). :func:`connect` builds the backend with its
+wrench source; :func:`preflight` checks a DMP against the connected robot's limits and
+:func:`check_start` that the arm is at the skill's start.
 
-:func:`run_episodes` is the hardware counterpart of :func:`~contact_skills.runtime.run_trials`:
-each episode starts with a smooth joint move back to the joints the arm had when the run began
-(the demonstration's start, where the operator put it), zeroes the sensor at rest there, rolls
-the DMP out from the measured pose and runs the same
-:class:`~contact_skills.runtime.execution.Execution` the simulation runs
-(:func:`start_episode`, :func:`end_episode`; training on the robot,
-:mod:`contact_skills.hardware.training`, runs its episodes with the same two). A reflex or a guard
-stop is an ``error`` episode; the robot is recovered by the next reset and the run goes on.
-There is no scene to judge a real episode by, so ``success`` is the outcome ``finished``; the
-verdict says so.
-
-Ctrl-C (:class:`~contact_skills.core.interruption.Interruption`) brakes the running motion to rest
-at its next cycle (:meth:`~contact_skills.franka.backend.FrankaRobot.interrupt`): the episode
-ends as an ``error`` episode with the reason ``interrupted``, complete up to that cycle, and is
-stored like any other; then the run stops with
-:class:`~contact_skills.core.interruption.InterruptedAtRest`. Pressed during the joint move back to
-the start, the move (smooth, a few seconds) is let finish and no new episode starts. A second Ctrl-C
-stops the program as soon as the running motion has ended at rest (the brake the first one
-started, or the move back), without storing the episode
-(:meth:`~contact_skills.franka.backend.FrankaRobot.abort`): raised where it landed, it
-would cut the brake short, and the brake started again would step the command back into a
-reflex.
+The episodes themselves run on the robot's rig
+(:class:`~contact_skills.runtime.franka_rig.FrankaRig`) through the one runner
+(:func:`~contact_skills.runtime.trials.run_trials`), as simulated trials do.
 """
 
 from __future__ import annotations
@@ -39,23 +21,20 @@ import importlib
 import re
 import urllib.request
 import xml.etree.ElementTree as ET
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from contact_skills.core.interruption import Interruption
-from contact_skills.franka.base import INTERRUPTED, FrankaConfig, Guard, Load
+from contact_skills.franka.base import FrankaConfig, Guard, Load
 from contact_skills.franka.rdt import RDT_PORT, RDTClient
 from contact_skills.franka.wrench_calibration import WrenchBias, load_wrench_bias
 from contact_skills.franka.wrench_source import RDTWrench, RobotWrench, WrenchSource
 
-__all__ = ["MAX_START_DISTANCE", "ROBOTS", "Episode", "RobotTarget", "SensorTarget",
-           "as_trial_result", "check_start", "connect", "end_episode", "load_bias",
-           "parse_calibration", "parse_ft", "parse_robot", "preflight", "run_episodes",
-           "start_distance", "start_episode", "workspace_guard"]
+__all__ = ["MAX_START_DISTANCE", "ROBOTS", "RobotTarget", "SensorTarget", "check_start",
+           "connect", "load_bias", "parse_calibration", "parse_ft", "parse_robot", "preflight",
+           "start_distance", "workspace_guard"]
 
 ROBOTS = {"fr3": "contact_skills.franka.fr3:FR3Robot",
           "panda": "contact_skills.franka.panda:PandaRobot"}
@@ -173,91 +152,6 @@ def connect(robot: RobotTarget, ft: SensorTarget, *, tcp: tuple[float, float, fl
     cfg = FrankaConfig(robot.host, tcp_pos=tcp, load=load, guard=guard, realtime=realtime,
                        **config)
     return cls(cfg, source)
-
-
-@dataclass
-class Episode:
-    """One episode on the robot: its index, the execution's record, the loop's timing and what
-    its motion took from the host (:class:`~contact_skills.franka.host.HostSetup`)."""
-
-    index: int
-    record: Any
-    timing: dict[str, object]
-    error_message: str | None
-    host: dict[str, str] = field(default_factory=dict)
-
-    @property
-    def interrupted(self) -> bool:
-        """Whether Ctrl-C ended it (module docstring)."""
-        return self.record.reason == INTERRUPTED
-
-
-def start_episode(robot, dmp, task, K0, start_joints, *,
-                  wrench_cutoff: float | None = None):
-    """Reset ``robot`` for an episode and return its
-    :class:`~contact_skills.runtime.execution.Execution`: recover from an error, move smoothly
-    to ``start_joints``, zero the wrench at rest, roll ``dmp`` out from the measured pose, with
-    ``task``'s gain limits and termination rule and the initial stiffness ``K0``."""
-    from contact_skills.runtime.execution import Execution
-
-    state = robot.reset(start_joints)
-    reference = dmp.rollout(start=(state.p.copy(), state.q.copy()))
-    return Execution(robot, reference, K0, limits=task.limits, termination=task.termination,
-                     wrench_cutoff=wrench_cutoff)
-
-
-def end_episode(robot, execution, index: int) -> Episode:
-    """Bring the arm to rest (a no-op after an error, which ended the motion) and collect the
-    episode: its record, the loop's timing, the robot's error message and what the motion took
-    from the host."""
-    robot.finish()
-    return Episode(index, execution.record(episode=index), robot.log.timing(),
-                   robot.error_message, robot.host_setup.to_dict())
-
-
-def run_episodes(robot, dmp, task, source, n: int, *,
-                 on_episode: Callable[[Episode], None] | None = None,
-                 wrench_cutoff: float | None = None) -> list[Episode]:
-    """Run ``n`` episodes of ``dmp`` on ``robot`` under the stiffness ``source`` (module
-    docstring); ``on_episode`` is called as each ends (e.g. to store it).
-
-    Raises
-    ------
-    InterruptedAtRest
-        After Ctrl-C, once the arm is at rest and the interrupted episode was passed to
-        ``on_episode``.
-    """
-    start = robot.read_state().joint_pos.copy()
-    out: list[Episode] = []
-    with Interruption(robot.interrupt, robot.abort) as interruption:
-        for i in range(n):
-            interruption.check()
-            ex = start_episode(robot, dmp, task, source.initial(task), start,
-                               wrench_cutoff=wrench_cutoff)
-            interruption.check()  # pressed during the move back: the skill does not start
-            ex.run_with(source)
-            ep = end_episode(robot, ex, i)
-            out.append(ep)
-            if on_episode is not None:
-                on_episode(ep)
-        interruption.check()
-    return out
-
-
-def as_trial_result(ep: Episode, **extra: Any):
-    """The episode as a :class:`~contact_skills.runtime.trials.TrialResult` for the store;
-    ``extra`` entries join its ``info`` (e.g. the training run it belongs to)."""
-    from contact_skills.runtime.trials import TrialResult
-
-    rec = ep.record
-    if rec.outcome is None:
-        raise ValueError(f"episode {ep.index} has not ended: only ended episodes are stored")
-    info = {"timing": ep.timing, "error_message": ep.error_message,
-            "interrupted": ep.interrupted, "host": ep.host, **extra}
-    verdict = "judged by completion only: a real episode has no scene to measure"
-    return TrialResult(trial=ep.index, seed=0, outcome=rec.outcome.value, reason=rec.reason,
-                       success=rec.outcome.value == "finished", info=info, verdict=verdict,
-                       record=rec)
 
 
 def workspace_guard(box: list[float] | None, max_force: float | None) -> Guard:
