@@ -155,20 +155,6 @@ def _search(label, successes):
             "cells": [{"successes": k, "n": 4, "params": {}} for k in successes]}
 
 
-def test_the_difference_interval_is_newcombe_s():
-    """Newcombe (1998), method 10, his examples 56/70 - 48/80 and 9/10 - 3/10; symmetric
-    under swapping the two rates; and a difference as large as the test trials' gives one
-    that excludes 0 only when it should."""
-    assert statistics.difference_interval(56, 70, 48, 80) == pytest.approx((0.0524, 0.3339),
-                                                                           abs=5e-5)
-    assert statistics.difference_interval(9, 10, 3, 10) == pytest.approx((0.1705, 0.8090),
-                                                                         abs=5e-5)
-    lo, hi = statistics.difference_interval(85, 100, 96, 100)
-    swapped = statistics.difference_interval(96, 100, 85, 100)
-    assert (lo, hi) == pytest.approx(tuple(-x for x in swapped)[::-1])
-    assert hi < 0 < statistics.difference_interval(96, 100, 90, 100)[1]
-
-
 def test_a_row_s_spread_across_demonstrations_needs_two_demonstrations():
     """One demonstration and two training seeds: the training seeds' spread, and no spread
     "across demos" (SAC's per_demo then lists the seeds); two demonstrations: both."""
@@ -211,14 +197,6 @@ def test_paired_trials_pair_trials_of_the_same_demonstration_only():
                                                    [False, True, False, True])
     both = _flags([(0, [False, True]), (1, [True, True])])
     assert statistics.paired_trials(sac, both)[1] == [False, True, True, True] * 2
-
-
-@pytest.mark.parametrize("a_only, b_only", [(11, 0), (17, 1), (3, 4), (0, 0), (40, 25)])
-def test_the_sign_test_is_scipy_s_exact_binomial_test(a_only, b_only):
-    from scipy.stats import binomtest
-
-    want = 1.0 if a_only + b_only == 0 else binomtest(a_only, a_only + b_only).pvalue
-    assert statistics.sign_test(a_only, b_only) == pytest.approx(want, rel=1e-9)
 
 
 def test_the_verdict_pairs_sac_with_the_baseline_trial_by_trial(tmp_path):

@@ -1,39 +1,75 @@
-"""The statistics the report reads its rows with: the Wilson interval of a success rate,
-Newcombe's interval of the difference of two, and the exact sign test of two rows paired trial
-by trial (trial ``i`` is alike in every condition)."""
+"""The statistics the report reads its rows with, from well-kept libraries (scipy.stats,
+statsmodels) rather than written by hand.
+
+Rates of trials: the Wilson interval of a success rate, Newcombe's interval of the difference
+of two, and the exact sign test of two rows paired trial by trial (trial ``i`` is alike in every
+condition).
+
+Learned methods, where the training seed is the unit (Agarwal et al. 2021, "Deep Reinforcement
+Learning at the Edge of the Statistical Precipice", NeurIPS, the paper of the rliable library):
+the mean and interquartile mean of the per-seed rates with a stratified bootstrap interval
+(:func:`seed_summary`), and the probability that a seed improves on a baseline
+(:func:`probability_of_improvement`). Many comparisons: Holm's family-wise correction
+(:func:`holm`).
+
+scipy.stats and statsmodels are imported in the functions that use them, so that importing the
+report stays light.
+"""
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-__all__ = ["difference_interval", "paired_counts", "paired_trials", "sign_test", "wilson"]
+import numpy as np
+from numpy.typing import ArrayLike
+
+__all__ = [
+    "BOOTSTRAP_RESAMPLES",
+    "difference_interval",
+    "holm",
+    "iqm",
+    "paired_counts",
+    "paired_trials",
+    "probability_of_improvement",
+    "seed_summary",
+    "sign_test",
+    "wilson",
+]
+
+BOOTSTRAP_RESAMPLES = 50_000
+"""Resamples of every bootstrap here: rliable's default (``reps=50000``)."""
+
+_NAN2 = (float("nan"), float("nan"))
 
 
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """95 % Wilson score interval of ``k`` successes in ``n`` trials."""
+def wilson(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval (95 % by default) of ``k`` successes in ``n`` trials:
+    ``scipy.stats.binomtest(k, n).proportion_ci(method="wilson")`` (Wilson 1927, with the
+    normal quantile of ``confidence``, 1.95996 for 95 %). ``(nan, nan)`` for no trials."""
+    from scipy.stats import binomtest
+
     if n <= 0:
-        return float("nan"), float("nan")
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return max(0.0, c - h), min(1.0, c + h)
+        return _NAN2
+    ci = binomtest(k, n).proportion_ci(confidence_level=confidence, method="wilson")
+    return float(ci.low), float(ci.high)
 
 
 def difference_interval(k1: int, n1: int, k2: int, n2: int,
-                        z: float = 1.96) -> tuple[float, float]:
-    """95 % interval of the difference of two success rates, ``k1/n1 - k2/n2``: Newcombe's
-    hybrid score interval from the two :func:`wilson` intervals (Newcombe 1998, *Statistics in
-    Medicine* 17, method 10). Unpaired, so conservative for rates on the same trials."""
+                        confidence: float = 0.95) -> tuple[float, float]:
+    """Interval (95 % by default) of the difference of two success rates, ``k1/n1 - k2/n2``:
+    Newcombe's hybrid score interval built from the two rates' Wilson intervals (Newcombe 1998,
+    *Statistics in Medicine* 17, 873-890, method 10), as
+    ``statsmodels.stats.proportion.confint_proportions_2indep(..., method="newcomb")``.
+    Unpaired, so conservative for rates on the same trials. ``(nan, nan)`` if a side has no
+    trials."""
+    from statsmodels.stats.proportion import confint_proportions_2indep
+
     if n1 <= 0 or n2 <= 0:
-        return float("nan"), float("nan")
-    p1, p2 = k1 / n1, k2 / n2
-    (l1, u1), (l2, u2) = wilson(k1, n1, z), wilson(k2, n2, z)
-    d = p1 - p2
-    return (d - math.sqrt((p1 - l1) ** 2 + (u2 - p2) ** 2),
-            d + math.sqrt((u1 - p1) ** 2 + (p2 - l2) ** 2))
+        return _NAN2
+    lo, hi = confint_proportions_2indep(k1, n1, k2, n2, method="newcomb", compare="diff",
+                                        alpha=1 - confidence)
+    return float(lo), float(hi)
 
 
 def paired_counts(a: Sequence[bool], b: Sequence[bool]) -> tuple[int, int, int]:
@@ -67,8 +103,122 @@ def paired_trials(a: Mapping[str, Any], b: Mapping[str, Any]) -> tuple[list[bool
 
 def sign_test(a_only: int, b_only: int) -> float:
     """Exact two-sided sign test (McNemar's exact test) of the discordant pairs: the chance of a
-    split at least this uneven if either side were as likely to win each pair."""
-    n, m = a_only + b_only, min(a_only, b_only)
+    split at least this uneven if either side were as likely to win each pair,
+    ``scipy.stats.binomtest(a_only, a_only + b_only, 0.5).pvalue``; 1 without discordant
+    pairs."""
+    from scipy.stats import binomtest
+
+    n = a_only + b_only
     if n == 0:
         return 1.0
-    return min(1.0, 2 * sum(math.comb(n, i) for i in range(m + 1)) / 2 ** n)
+    return float(binomtest(a_only, n, 0.5).pvalue)
+
+
+def iqm(values: ArrayLike, axis: int | None = None) -> float | np.ndarray:
+    """Interquartile mean: the mean of the middle half, ``scipy.stats.trim_mean(values, 0.25)``
+    as rliable computes it (Agarwal et al. 2021), which trims ``floor(n / 4)`` values at each
+    end, so it is the mean of fewer than four values. Over all values unless ``axis``."""
+    from scipy.stats import trim_mean
+
+    return trim_mean(np.asarray(values, dtype=float), 0.25, axis=axis)
+
+
+def _strata(rates: ArrayLike) -> np.ndarray:
+    """Per-seed rates as a (seeds, strata) array: a flat list is one stratum."""
+    x = np.asarray(rates, dtype=float)
+    if x.ndim == 1:
+        x = x[:, None]
+    if x.ndim != 2 or x.size == 0:
+        raise ValueError(f"want per-seed rates, (seeds,) or (seeds, strata), got shape {x.shape}")
+    return x
+
+
+def seed_summary(rates_per_seed: ArrayLike, *, interval_of: str = "iqm",
+                 confidence: float = 0.95, n_resamples: int = BOOTSTRAP_RESAMPLES,
+                 seed: int = 0) -> tuple[float, float, tuple[float, float]]:
+    """A learned method's rate with the training seed as the unit: ``(mean, IQM, (lo, hi))``.
+
+    ``rates_per_seed`` is one success rate per training seed, or a (seeds, strata) array of them
+    (e.g. one column per demonstration or task). Mean and interquartile mean (:func:`iqm`) are
+    over all its values, as rliable aggregates runs and tasks (Agarwal et al. 2021). ``(lo, hi)``
+    is the percentile bootstrap interval (rliable's default method; BCa's jackknife degenerates
+    at a handful of seeds) of the IQM, or of the mean with ``interval_of="mean"``, from
+    ``scipy.stats.bootstrap``: stratified as rliable's, each stratum's seeds resampled with
+    replacement apart from the others', ``n_resamples`` times (:data:`BOOTSTRAP_RESAMPLES`) with
+    the fixed ``random_state`` ``numpy.random.default_rng(seed)``, so one input gives one
+    interval. It spans the seeds' spread only, not the binomial noise of each seed's trials.
+    ``(nan, nan)`` with fewer than two seeds, which a bootstrap cannot resample."""
+    from scipy.stats import bootstrap
+
+    x = _strata(rates_per_seed)
+    if interval_of not in ("iqm", "mean"):
+        raise ValueError(f"interval_of is 'iqm' or 'mean', not {interval_of!r}")
+    mean, centre = float(x.mean()), float(iqm(x, axis=None))
+    if x.shape[0] < 2:
+        return mean, centre, _NAN2
+
+    def statistic(*columns: np.ndarray, axis: int = -1) -> np.ndarray:
+        pooled = np.concatenate(columns, axis=axis)
+        return iqm(pooled, axis=axis) if interval_of == "iqm" else pooled.mean(axis=axis)
+
+    res = bootstrap(tuple(x.T), statistic, n_resamples=n_resamples, vectorized=True,
+                    confidence_level=confidence, method="percentile",
+                    random_state=np.random.default_rng(seed))
+    ci = res.confidence_interval
+    return mean, centre, (float(ci.low), float(ci.high))
+
+
+def probability_of_improvement(x_seeds: ArrayLike, y: ArrayLike | float, *,
+                               confidence: float = 0.95, n_resamples: int = BOOTSTRAP_RESAMPLES,
+                               seed: int = 0) -> tuple[float, tuple[float, float]]:
+    """The probability that a training seed of ``x`` beats ``y``, ``(P, (lo, hi))``, as rliable
+    defines it (Agarwal et al. 2021): ``P(X > Y) + 0.5 P(X = Y)`` over all pairs of
+    an ``x`` seed's rate and a ``y`` rate, i.e. the Mann-Whitney U statistic of ``x`` against
+    ``y`` (``scipy.stats.mannwhitneyu``) over ``len(x) * len(y)``. 1 if every seed is above
+    every ``y``, 0.5 if the two are alike.
+
+    ``y`` is one rate (a baseline with no training seed: the best fixed stiffness) or the
+    per-seed rates of another learned method. ``(lo, hi)`` is the percentile bootstrap interval
+    from ``scipy.stats.bootstrap``: ``x``'s seeds and, if it has two or more, ``y``'s resampled
+    apart (rliable's stratified bootstrap of one task), ``n_resamples`` times with the fixed
+    ``random_state`` ``numpy.random.default_rng(seed)``. A single ``y`` is held fixed, so the
+    interval spans ``x``'s seeds only, not the baseline's own trials. ``(nan, nan)`` with fewer
+    than two ``x`` seeds."""
+    from scipy.stats import bootstrap, mannwhitneyu
+
+    x = np.asarray(x_seeds, dtype=float).ravel()
+    ys = np.atleast_1d(np.asarray(y, dtype=float)).ravel()
+    if x.size == 0 or ys.size == 0:
+        raise ValueError("probability_of_improvement needs rates on both sides")
+    pairs = x.size * ys.size
+
+    def statistic(xs: np.ndarray, other: np.ndarray = ys, axis: int = -1) -> np.ndarray:
+        return mannwhitneyu(xs, other, axis=axis, method="asymptotic").statistic / pairs
+
+    p = float(statistic(x))
+    if x.size < 2:
+        return p, _NAN2
+    data = (x, ys) if ys.size >= 2 else (x,)
+    res = bootstrap(data, statistic, n_resamples=n_resamples, vectorized=True,
+                    confidence_level=confidence, method="percentile",
+                    random_state=np.random.default_rng(seed))
+    ci = res.confidence_interval
+    return p, (float(ci.low), float(ci.high))
+
+
+def holm(p_values: Sequence[float]) -> list[float]:
+    """Holm's step-down family-wise correction (Holm 1979, "A simple sequentially rejective
+    multiple test procedure", *Scandinavian Journal of Statistics* 6, 65-70) of a family of
+    p-values: the adjusted p-values, in the order given, from
+    ``statsmodels.stats.multitest.multipletests(p_values, method="holm")``. The ``i``-th smallest
+    of ``m`` is multiplied by ``m - i + 1``, kept at least as large as the one before and capped
+    at 1; a hypothesis is rejected at family-wise level ``alpha`` where its adjusted p-value is
+    at most ``alpha``."""
+    from statsmodels.stats.multitest import multipletests
+
+    p = np.asarray(p_values, dtype=float)
+    if p.size == 0:
+        return []
+    if np.isnan(p).any() or (p < 0).any() or (p > 1).any():
+        raise ValueError(f"p-values lie in [0, 1], got {p_values!r}")
+    return [float(v) for v in multipletests(p, method="holm")[1]]
