@@ -5,6 +5,8 @@ chosen schedule runs again to the same counts."""
 from __future__ import annotations
 
 import json
+from itertools import product
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -34,10 +36,76 @@ def test_default_grids_lie_inside_the_task_limits():
         assert all(limits.contains(FixedStiffness((p, o)).K) for p in grid.kp for o in grid.ko)
     for name, grid in B.SCHEDULE_GRIDS.items():
         task = get_task(name)
+        cells = set(product(B.CONSTANT_GRIDS[name].kp, B.CONSTANT_GRIDS[name].ko))
         for f in grid.free:
             for c in grid.contact:
                 ThresholdSchedule(f, c, grid.threshold[0]).initial(task)  # raises outside
-                assert np.all(np.asarray(c) < np.asarray(f))  # compliant into the contact
+                assert tuple(f) in cells and tuple(c) in cells  # only the switch is new
+
+
+def test_the_strip_schedule_can_switch_to_the_stiffness_the_strip_succeeds_at():
+    """The strip's fixed rows seat the tape at the high setting (docs/results/
+    2026-12-21-task-fidelity.md), so the schedule's contact values include it beside the soft
+    ones; the peg's stay compliant into the contact."""
+    from contact_skills.tasks import adhesive_strip
+
+    strip = B.SCHEDULE_GRIDS["adhesive-strip"]
+    high = tuple(adhesive_strip.HIGH[i] for i in (0, 3))
+    assert strip.contact == ((200.0, 5.0), (600.0, 13.0), high)
+    assert strip.free == ((2000.0, 40.0), (1200.0, 25.0)) and strip.threshold == (2.0, 5.0, 10.0)
+    peg = B.SCHEDULE_GRIDS["peg-in-hole"]
+    assert all(np.all(np.asarray(c) < np.asarray(f)) for f in peg.free for c in peg.contact)
+
+
+def _all_succeed(monkeypatch):
+    """Every candidate succeeds on every validation trial: the search is decided by its tie
+    rule alone (no simulation)."""
+    def run(sets, **_):
+        return [[SimpleNamespace(trial=i, success=True, failure=None, cpu_seconds=0.0)
+                 for i in s.trials] for s in sets]
+    monkeypatch.setattr(B, "run_trial_sets", run)
+
+
+def test_a_tie_goes_by_the_declared_tie_order(monkeypatch, strip_dmp):
+    """All tied: the constant search takes the lowest K^p, then K^o; the schedule search the
+    lowest contact stiffness, then free stiffness, then threshold (``TIE_ORDER``), and each
+    records its grid and rule."""
+    _all_succeed(monkeypatch)
+    constant = B.grid_constant(STRIP, strip_dmp, (2000.0, 600.0), (13.0, 5.0), trials=[0])
+    assert constant["cells"][constant["best"]]["params"]["K"] == [600.0] * 3 + [5.0] * 3
+    assert constant["grid"] == {"kp": (2000.0, 600.0), "ko": (13.0, 5.0)}
+    assert constant["tie_rule"] == B.tie_rule("constant") == (
+        "the most validation successes; of equals, the lowest K^p, then the lowest K^o")
+    out = B.grid_schedule(STRIP, strip_dmp, trials=[0])  # the strip's default grid
+    assert out["source"].params == {"free": [1200.0] * 3 + [25.0] * 3,
+                                    "contact": [200.0] * 3 + [5.0] * 3, "threshold": 2.0,
+                                    "period": 1}
+    assert out["grid"] == B.SCHEDULE_GRIDS["adhesive-strip"]._asdict()
+    assert len(out["cells"]) == 2 * 3 * 3
+    no_soft = B.grid_schedule(STRIP, strip_dmp, None, [(2000.0, 40.0)], None, trials=[0])
+    assert no_soft["source"].label == "schedule 1200,25 -> 2000,40 at 2 N"
+
+
+def test_the_report_states_each_grid_and_tie_rule():
+    """The baselines section states the grid and the tie rule the search recorded, and the
+    code's own (``SCHEDULE_GRIDS``, ``TIE_ORDER``) for a search saved without them."""
+    from contact_skills.experiments import report
+
+    cells = [{"successes": 3, "n": 4, "params": {}}]
+    recorded = {"label": "best constant K600,5", "validation_seed": 2, "best": 0, "cells": cells,
+                "grid": {"kp": [600.0], "ko": [5.0]}, "tie_rule": B.tie_rule("constant")}
+    older = {"label": "schedule 2000,40 -> 2000,40 at 2 N", "validation_seed": 2, "best": 0,
+             "cells": cells}
+    results = {"settings": {"baseline_demos": None}, "offset_sweep": [], "baselines": {
+        "adhesive-strip": {"n_basis": 500, "rows": [], "searches": {
+            "constant": recorded, "schedule": older}}}}
+    text = report._baselines(results)
+    assert ("Grid: K^p {600} x K^o {5}; chosen by the most validation successes; of equals, "
+            "the lowest K^p, then the lowest K^o.") in text
+    grid = B.grid_text(B.SCHEDULE_GRIDS["adhesive-strip"])
+    assert grid == ("free (K^p, K^o) {(2000, 40), (1200, 25)} x contact (K^p, K^o) {(200, 5), "
+                    "(600, 13), (2000, 40)} x threshold {2, 5, 10} N")
+    assert f"Grid: {grid}; chosen by {B.tie_rule('schedule')}." in text
 
 
 def test_the_searches_refuse_the_test_and_training_seeds(strip_dmp):

@@ -25,24 +25,25 @@ def _baseline_search(store: Store, dmps: dict[str, Any], settings: Settings, tas
                      n_basis: int, kind: str, cache: Path, workers: int,
                      progress: Progress) -> dict[str, Any]:
     """One search of :mod:`contact_skills.experiments.baselines` (``kind``: ``"constant"`` or
-    ``"schedule"``) on the first demonstration's DMP, or its result saved in ``cache`` by a run
-    with the same DMP and settings (the searches store no episodes: an interrupted run would
-    otherwise redo them)."""
+    ``"schedule"``, over the task's default grid) on the first demonstration's DMP, or its result
+    saved in ``cache`` by a run with the same DMP, grid and settings (the searches store no
+    episodes: an interrupted run would otherwise redo them)."""
     from contact_skills.experiments import baselines
     from contact_skills.runtime.executor import count_reused
     from contact_skills.storage.persistence import write_text
 
     dmp_id = dmps[task]["dmps"][str(n_basis)]["dmp_id"]
+    search = baselines.grid_constant if kind == "constant" else baselines.grid_schedule
+    grid = (baselines.CONSTANT_GRIDS if kind == "constant" else baselines.SCHEDULE_GRIDS)[task]
+    # the grid is part of the key: a search saved with another grid is not this one
     key = json.dumps({"task": task, "kind": kind, "dmp_id": dmp_id, "seed": settings.seed,
-                      "trials": settings.validation_trials,
+                      "trials": settings.validation_trials, "grid": grid._asdict(),
                       "wrench_cutoff": settings.wrench_cutoff}, sort_keys=True)
     saved = json.loads(cache.read_text()) if cache.exists() else {}
     if key in saved:
         count_reused(workers, [f for cell in saved[key]["cells"]
                                for f in cell.get("cpu_seconds", [None] * cell["n"])])
         return saved[key]
-    search = baselines.grid_constant if kind == "constant" else baselines.grid_schedule
-    grid = (baselines.CONSTANT_GRIDS if kind == "constant" else baselines.SCHEDULE_GRIDS)[task]
     total = int(np.prod([len(axis) for axis in grid])) * settings.validation_trials
     label = f"{TRIALS}{task} {kind} baseline search (validation trials)"
     done = [0]

@@ -249,12 +249,16 @@ def _validation(sac: Mapping[str, Any]) -> str:
             f"successful, the latest of equals; per checkpoint step {every}")
 
 
-def _search_line(kind: str, search: Mapping[str, Any]) -> str:
+def _search_line(kind: str, search: Mapping[str, Any], task: str, which: str) -> str:
+    """A search's choice, then its grid and tie rule (:func:`.baselines.search_rules`)."""
+    from contact_skills.experiments.baselines import search_rules
+
     best = search["cells"][search["best"]]
     return (f"- {kind}: **{search['label']}**, {best['successes']}/{best['n']} validation trials "
             f"(seed {search['validation_seed']}; {len(search['cells'])} candidates, the best "
             f"{max(c['successes'] for c in search['cells'])}/{best['n']}, the worst "
-            f"{min(c['successes'] for c in search['cells'])}/{best['n']})")
+            f"{min(c['successes'] for c in search['cells'])}/{best['n']}). "
+            + search_rules(search, task, which))
 
 
 def _verdict(task: str, cell: Mapping[tuple[str, float], Mapping[str, Any]],
@@ -325,8 +329,9 @@ def _baselines(results: Mapping[str, Any]) -> str:
             f"#### {task} ({b['n_basis']:,} basis functions)\n\n"
             "Chosen on validation trials of the first demonstration, then run on the test "
             f"trials of {where}:\n\n"
-            + _search_line("best constant", b["searches"]["constant"]) + "\n"
-            + _search_line("best threshold schedule", b["searches"]["schedule"]) + "\n\n"
+            + _search_line("best constant", b["searches"]["constant"], task, "constant") + "\n"
+            + _search_line("best threshold schedule", b["searches"]["schedule"], task,
+                           "schedule") + "\n\n"
             + _method_table(rows, offsets, _ours) + "\n\n"
             + _verdict(task, cell, searched, offsets))
     return "\n\n".join(parts)
