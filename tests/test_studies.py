@@ -73,3 +73,19 @@ def test_a_tiny_study_writes_its_report_and_resumes(tmp_path):
     assert again == report
     rerun = json.loads((out / "results.json").read_text())
     assert sum(r["ran"] for r in rerun["peg"] + rerun["strip"] + rerun["sensitivity"]) == 0
+
+
+def test_every_results_document_says_how_it_is_regenerated_or_why_not():
+    """Each document in docs/results/ opens with the command that regenerates it, each one in
+    docs/results/superseded/ with why none does; the README links only documents that exist."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    results = root / "docs" / "results"
+    for doc in results.glob("*.md"):
+        assert doc.read_text().startswith("Regenerate: `"), doc.name
+    for doc in (results / "superseded").glob("*.md"):
+        assert doc.read_text().startswith("Superseded: "), doc.name
+    links = re.findall(r"\]\((docs/results/[^)#]+)", (root / "README.md").read_text())
+    assert links and all((root / link).exists() for link in links), links
