@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import typer
 
-from contact_skills.cli import check, demonstrations, execute, plot, reproduce, show, train
+from contact_skills.cli import check, demonstrations, execute, plot, reproduce, show, train, video
 from contact_skills.cli.common import Group
 from contact_skills.cli.robot import robot_app
 from contact_skills.cli.study import study_app
@@ -39,6 +39,7 @@ for _name, _command in (
     ("list", demonstrations.list_),
     ("show", show.show),
     ("plot", plot.plot),
+    ("video", video.video),
     ("example", demonstrations.example),
     ("demo", demonstrations.demo_),
     ("execute", execute.execute),
