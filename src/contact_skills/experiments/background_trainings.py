@@ -94,7 +94,8 @@ class BackgroundTraining:
     :func:`~contact_skills.experiments.sac.stage_sac` then finds them finished and only chooses
     and evaluates the checkpoints. ``settings.concurrent_trainings`` of them run at once, each
     in a process of its own. Results are those of the serial order: a training draws only its
-    own seeds.
+    own seeds. Each logs TensorBoard events into its run directory when the package is there
+    (:func:`~contact_skills.experiments.trainings.tensorboard_dir`).
 
     On Ray (``executor`` a :class:`~contact_skills.runtime.ray_executor.RayExecutor`) every
     training is a Ray task instead

@@ -4,7 +4,9 @@ writes them into the run's directory and keeps the run, its checkpoints and lear
 training with a store keeps them (:func:`store_ray_training`). So the nodes need no shared file
 system for the store (SQLite must not be shared over a network file system), and the learning
 curves and checkpoints are the process path's, bit for bit. A resumed run's config, DMP and last
-checkpoint travel to its task (:func:`ray_job`)."""
+checkpoint travel to its task (:func:`ray_job`). A task logs TensorBoard events when its node
+has the package (:func:`~contact_skills.experiments.trainings.tensorboard_dir`); they come back
+with the other files, into the run directory's ``tensorboard/`` folder."""
 
 from __future__ import annotations
 
@@ -13,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from contact_skills.experiments.trainings import TrainingPlan
+from contact_skills.experiments.trainings import TrainingPlan, tensorboard_dir
 from contact_skills.storage.store import Store
 
 __all__ = ["TRAINING_CPUS", "RayTrained", "RayTraining", "ray_job", "store_ray_training",
@@ -67,7 +69,9 @@ def train_on_node(job: RayTraining) -> RayTrained:
         for name, data in job.files.items():
             (run_dir / name).parent.mkdir(parents=True, exist_ok=True)
             (run_dir / name).write_bytes(data)
-        train(run_dir=run_dir, **({} if job.files else job.kwargs))
+        # TensorBoard events, if the node has the package, come back with the run's files
+        train(run_dir=run_dir, tensorboard=tensorboard_dir(run_dir),
+              **({} if job.files else job.kwargs))
         out = {}
         for path in sorted(run_dir.rglob("*")):
             name = path.relative_to(run_dir).as_posix()

@@ -10,7 +10,9 @@ original and offset (:func:`sac_row`). Beyond the paper: SAC on peg-in-hole too 
 and training variants (``sac_variants``: shifted set-ups, the reward scaled to the termination
 rule, more observations), each evaluated beside the paper's SAC at every offset (the ablation).
 An interrupted training resumes from its last checkpoint
-(:mod:`contact_skills.experiments.trainings`)."""
+(:mod:`contact_skills.experiments.trainings`). With the tensorboard package, each checkpoint's
+validation successes go to its run's TensorBoard folder (``validation/success_rate`` at the
+checkpoint's step, beside the training's own scalars), from the counts the choice made."""
 
 from __future__ import annotations
 
@@ -33,7 +35,7 @@ from contact_skills.experiments.settings import (
     Settings,
     quiet,
 )
-from contact_skills.experiments.trainings import trained_run
+from contact_skills.experiments.trainings import log_validation, trained_run
 from contact_skills.storage.store import Store
 
 __all__ = ["sac_row", "stage_sac"]
@@ -117,13 +119,16 @@ def _sac_run(store: Store, dmps: dict[str, Any], settings: Settings, task: str, 
              run_root: Path, *, variant: SacVariant = PAPER_SAC_VARIANT,
              workers: int = 1, progress: Progress = quiet) -> dict[str, Any]:
     """One training seed's run of :func:`stage_sac` on ``task`` (of ``variant``): trained (or
-    resumed, or reused) and its checkpoint chosen on validation trials."""
+    resumed, or reused) and its checkpoint chosen on validation trials, whose counts go to the
+    run's TensorBoard folder (``tensorboard``: its path, ``None`` without the package)."""
     run_id = trained_run(store, dmps, settings, task, seed, run_root, variant=variant,
                          progress=progress)
     curve = store.learning_curve(run_id)
     checkpoint, validation = _choose_checkpoint(store, dmps, settings, task, run_id,
                                                 workers=workers, progress=progress)
+    logs = log_validation(store.get_training_run(run_id)["config"]["run_dir"], validation)
     return {"run_id": run_id, "checkpoint_id": checkpoint["id"],
+            "tensorboard": None if logs is None else str(logs),
             "steps": int(checkpoint["step"]), "validation": validation,
             "validation_seed": validation_seed(settings.seed), "episodes": len(curve["step"]),
             "train_seed": seed, "train_demo_seed": teacher_seeds(dmps, task)[0]}

@@ -1,7 +1,14 @@
 """The SAC trainings of :func:`~contact_skills.experiments.sac.stage_sac` as runs in the store:
 which trainings a run's settings ask for, the stored run of each (found by its exact settings),
 what is left to train of it (:class:`TrainingPlan`), and the training itself in this process,
-new or resumed from its last checkpoint (:func:`trained_run`)."""
+new or resumed from its last checkpoint (:func:`trained_run`).
+
+TensorBoard: whenever the tensorboard package is importable where a training runs (the ``viz``
+or ``test`` extra), it logs into its run directory's ``tensorboard/`` folder
+(:func:`tensorboard_dir`; :mod:`contact_skills.rl.train` says what), and the process that
+validates the run's checkpoints adds their validation successes there
+(:func:`log_validation`). Without the package nothing is logged and nothing else changes:
+``reproduce`` needs no extra, and a run trains the same either way."""
 
 from __future__ import annotations
 
@@ -22,8 +29,56 @@ from contact_skills.experiments.settings import (
 )
 from contact_skills.storage.store import Store
 
-__all__ = ["TrainingPlan", "find_run", "plan_training", "sac_env", "sac_trainings",
-           "trained_run"]
+__all__ = ["TENSORBOARD", "VALIDATION_EVENTS", "TrainingPlan", "find_run", "log_validation",
+           "plan_training", "sac_env", "sac_trainings", "tensorboard_dir", "trained_run"]
+
+TENSORBOARD = "tensorboard"
+"""The folder of a run directory that its TensorBoard events go to."""
+VALIDATION_EVENTS = "events.out.tfevents.validation"
+"""The event file of :func:`log_validation` in it: one fixed name, rewritten whole each time, so
+that validating the same checkpoints again (a resumed ``reproduce``) logs them once."""
+
+
+def tensorboard_dir(run_dir: str | Path) -> Path | None:
+    """``run_dir/tensorboard`` when the tensorboard package is importable here, else ``None``
+    (no logging: ``reproduce`` must not need the ``viz`` extra)."""
+    from contact_skills.rl.train import tensorboard_available
+
+    return Path(run_dir) / TENSORBOARD if tensorboard_available() else None
+
+
+def log_validation(run_dir: str | Path, rows: list[dict[str, Any]]) -> Path | None:
+    """Log the validation successes of a run's checkpoints (``rows``: ``step``, ``successes``,
+    ``n`` each, as :func:`~contact_skills.experiments.sac.stage_sac` counts them) to its
+    TensorBoard folder as ``validation/success_rate`` at each checkpoint's step, in the file
+    :data:`VALIDATION_EVENTS` (written atomically, replacing an earlier one). Runs nothing.
+    Returns the folder, or ``None`` (nothing written) without the tensorboard package."""
+    import time
+
+    from contact_skills.storage.persistence import atomic_write
+
+    folder = tensorboard_dir(run_dir)
+    if folder is None:
+        return None
+    from tensorboard.compat.proto.event_pb2 import Event
+    from tensorboard.compat.proto.summary_pb2 import Summary
+    from tensorboard.summary.writer.record_writer import RecordWriter
+
+    now = time.time()
+    events = [Event(wall_time=now, file_version="brain.Event:2")]
+    events += [Event(wall_time=now, step=int(r["step"]), summary=Summary(value=[Summary.Value(
+        tag="validation/success_rate", simple_value=r["successes"] / r["n"])]))
+        for r in sorted(rows, key=lambda r: r["step"]) if r["n"]]
+
+    def write(path: Path) -> None:
+        with open(path, "wb") as f:
+            writer = RecordWriter(f)
+            for event in events:
+                writer.write(event.SerializeToString())
+            writer.flush()
+
+    atomic_write(folder / VALIDATION_EVENTS, write)
+    return folder
 
 
 def sac_env(settings: Settings, variant: SacVariant = PAPER_SAC_VARIANT) -> dict[str, Any]:
@@ -96,7 +151,8 @@ def trained_run(store: Store, dmps: dict[str, Any], settings: Settings, task: st
                 run_root: Path, *, variant: SacVariant = PAPER_SAC_VARIANT,
                 progress: Progress = quiet) -> int:
     """The id of the finished training run of ``task``, ``seed`` and ``variant``: the store's,
-    resumed to its end if it was interrupted, or trained now (in this process)."""
+    resumed to its end if it was interrupted, or trained now (in this process), logging to its
+    run directory's TensorBoard folder when it can (:func:`tensorboard_dir`)."""
     from contact_skills.rl.train import train
 
     plan = plan_training(store, dmps, settings, task, seed, run_root, variant)
@@ -107,11 +163,12 @@ def trained_run(store: Store, dmps: dict[str, Any], settings: Settings, task: st
         progress(plan.label, min(int(info.get("step", 0)), plan.total), plan.total)
 
     progress(plan.label, plan.start, plan.total)
+    logs = tensorboard_dir(plan.run_dir)
     if plan.run is None:
         info = train(dmp=plan.dmp_id, run_dir=plan.run_dir, store=store, progress=on_train,
-                     **plan.kwargs)
+                     tensorboard=logs, **plan.kwargs)
     else:
-        info = train(store=store, run_id=plan.run["id"], progress=on_train)
+        info = train(store=store, run_id=plan.run["id"], progress=on_train, tensorboard=logs)
     progress(plan.label, plan.total, plan.total)
     return info.run_id
 

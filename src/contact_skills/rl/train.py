@@ -49,12 +49,15 @@ run's learner, and its checkpoints load through the same
 TensorBoard (``tensorboard=DIR``, the ``viz`` extra): SB3's own scalars (``rollout/ep_rew_mean``,
 ``rollout/success_rate``, ``train/actor_loss``, ``train/critic_loss``, ``train/ent_coef``,
 ``train/learning_rate``, ``time/fps``, ...; dumped after every episode) and the task's, at the
-step each is known: ``task/success`` (1 or 0, the task's judgement), ``task/return`` and
-``task/length`` of every episode, and ``checkpoint/success_rate``, the fraction of the training
-episodes since the previous checkpoint that succeeded, at each checkpoint. Training itself runs
-no validation trials (a reproduce validates checkpoints afterwards), so there is no validation
-scalar here. The events go into ``DIR`` itself; a resume given the same ``DIR`` adds a file there
-whose steps continue the run's.
+step each is known: ``task/success`` (1 or 0, the task's judgement: the environment's
+``info["is_success"]``), ``task/return`` and ``task/length`` of every episode, and
+``checkpoint/success_rate``, the fraction of the training episodes since the previous checkpoint
+that succeeded, at each checkpoint. Training itself runs no validation trials: ``reproduce``
+validates the checkpoints afterwards and its process adds ``validation/success_rate`` at each
+checkpoint's step to the same folder
+(:func:`contact_skills.experiments.trainings.log_validation`). The events go into ``DIR`` itself;
+a resume given the same ``DIR`` adds a file there whose steps continue the run's. Logging changes
+nothing of the training: the same learning curve and checkpoints with or without it.
 
 Several seeds at once: :func:`train_seeds` starts one run per seed, each a job of an
 :class:`~contact_skills.runtime.executor.Executor` (worker processes, or Ray tasks on a cluster).
@@ -85,7 +88,8 @@ from contact_skills.runtime.task import Task, get_task
 from contact_skills.storage.persistence import atomic_write, load_dmp, save_dmp, write_text
 
 __all__ = ["BETWEEN_EPISODES", "EnvFactory", "MissingExtra", "RunInfo", "SeedRun",
-           "TrainingInterrupted", "require_tensorboard", "train", "train_seeds"]
+           "TrainingInterrupted", "require_tensorboard", "tensorboard_available", "train",
+           "train_seeds"]
 
 CURVE_FIELDS = ("step", "episode", "ret", "success", "length")
 _MANIFEST = re.compile(r"model_(\d+)\.json$")
@@ -129,11 +133,16 @@ class MissingExtra(ImportError):
     extra that installs it."""
 
 
-def require_tensorboard() -> None:
-    """:class:`MissingExtra` unless tensorboard (the ``viz`` extra) is installed."""
+def tensorboard_available() -> bool:
+    """Whether the tensorboard package (the ``viz`` extra) is importable here."""
     import importlib.util
 
-    if importlib.util.find_spec("tensorboard") is None:
+    return importlib.util.find_spec("tensorboard") is not None
+
+
+def require_tensorboard() -> None:
+    """:class:`MissingExtra` unless tensorboard (the ``viz`` extra) is installed."""
+    if not tensorboard_available():
         raise MissingExtra("--tensorboard needs the tensorboard package, in the viz extra: "
                            "pip install -e \".[viz]\" (or pip install 'tensorboard>=2.14')")
 
