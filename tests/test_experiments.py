@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from contact_skills.core.provenance import provenance, provenance_line
-from contact_skills.experiments import report, statistics
+from contact_skills.experiments import report
 from contact_skills.experiments.background_trainings import BackgroundTraining
 from contact_skills.experiments.conditions import _failure, condition_name
 from contact_skills.experiments.settings import SAC_VARIANTS, Settings
@@ -156,69 +156,118 @@ def _search(label, successes):
 
 
 def test_a_row_s_spread_across_demonstrations_needs_two_demonstrations():
-    """One demonstration and two training seeds: the training seeds' spread, and no spread
-    "across demos" (SAC's per_demo then lists the seeds); two demonstrations: both."""
-    row = {"n": 200, "successes": 180, "success_rate": 0.9, "train_rate_min": 0.84,
-           "train_rate_max": 0.96, "train_rate_sd": 0.085, "rate_min": 0.84, "rate_max": 0.96,
-           "rate_sd": 0.085, "per_train_seed": [{}, {}],
-           "per_demo": [{"demo_seed": 0}, {"demo_seed": 0}]}
+    """One demonstration and two training seeds: the seeds' rates with their bootstrap
+    interval, and no spread "across demos" (SAC's per_demo then lists the seeds); two
+    demonstrations: both; a row without training seeds: its Wilson interval."""
+    seeds = [{"success_rate": 0.84}, {"success_rate": 0.96}]
+    row = {"n": 200, "successes": 180, "success_rate": 0.9, "rate_min": 0.84, "rate_max": 0.96,
+           "rate_sd": 0.085, "per_train_seed": seeds,
+           "per_demo": [{"demo_seed": 0, "n": 100, "successes": k} for k in (84, 96)]}
     one = report._ours(row)
-    assert "training seeds 84 %-96 %, sd 8 pts" in one and "demo" not in one
-    two = report._ours({**row, "per_demo": [{"demo_seed": s} for s in (0, 1, 0, 1)]})
+    # the mean of two resampled seeds is 0.84, 0.90 or 0.96 with chances 1/4, 1/2, 1/4
+    assert ("**90 %** (180/200; training seeds 84 %, 96 %: mean 90 %, IQM 90 % (95 % bootstrap "
+            "over seeds 84 %-96 %))") == one
+    two = report._ours({**row, "per_demo": [{"demo_seed": s, "n": 50, "successes": k}
+                                            for s, k in ((0, 42), (1, 42), (0, 48), (1, 48))]})
+    assert "(95 % bootstrap over seeds, within each of 2 demonstrations 84 %-96 %)" in two
     assert "; demo x training seed 84 %-96 %" in two
     plain = {k: v for k, v in row.items() if k != "per_train_seed"}
-    assert "; demos 84 %-96 %" in report._ours(
-        {**plain, "per_demo": [{"demo_seed": 0}, {"demo_seed": 1}]})
+    assert report._ours({**plain, "per_demo": [{"demo_seed": 0}, {"demo_seed": 1}]}) == (
+        "**90 %** (180/200; 85 %-93 %); demos 84 %-96 %, sd 8 pts")
+    single = report._ours({**row, "n": 100, "successes": 84, "success_rate": 0.84,
+                           "per_train_seed": seeds[:1], "per_demo": row["per_demo"][:1]})
+    assert single == ("**84 %** (84/100; 76 %-90 %; one training seed: no interval across "
+                      "seeds)")  # the Wilson interval of its own trials
 
 
-def _flags(blocks):
-    """A row's ``trial_successes`` and ``per_demo`` from ``[(demo seed, successes), ...]``."""
-    return {"trial_successes": [x for _, f in blocks for x in f],
-            "per_demo": [{"demo_seed": d, "n": len(f)} for d, f in blocks]}
+def _trials(method, offset, *seeds, task="adhesive-strip", n_basis=500):
+    """A row of ``method`` whose training seeds (one for a baseline) succeeded on
+    ``seeds[j]``'s trials of demonstration 0, with the fields a stored row carries."""
+    flat = [bool(x) for f in seeds for x in f]
+    row = _cond(task, method, sum(flat), len(flat), offset, n_basis=n_basis)
+    row.update(trial_successes=flat, per_demo=[{"demo_seed": 0, "n": len(f),
+                                                 "successes": sum(f)} for f in seeds])
+    if method != "SAC" and not method.startswith("SAC"):
+        return row
+    rates = [sum(f) / len(f) for f in seeds]
+    return {**row, "per_train_seed": [{"train_seed": 1 + 10 * j, "n": len(f),
+                                       "successes": sum(f), "success_rate": r}
+                                      for j, (f, r) in enumerate(zip(seeds, rates, strict=True))]}
 
 
-def test_paired_counts_pair_each_training_seed_with_the_baseline_s_trials():
-    base = [True, False, False, True]
-    sac = [True, True, False, False] + [True, True, True, True]  # two seeds on those trials
-    a, b = statistics.paired_trials(_flags([(0, sac[:4]), (0, sac[4:])]), _flags([(0, base)]))
-    assert (a, b) == (sac, base + base)
-    assert statistics.paired_counts(a, b) == (1 + 2, 1 + 0, 8)
-    with pytest.raises(ValueError, match="equal lengths"):
-        statistics.paired_counts(sac[:3], base)
-    assert statistics.paired_trials({}, _flags([(0, base)])) == ([], [])
+def _three_seeds(lost_by):
+    """Three seeds on 20 trials against a baseline that succeeds on trials 12-19 (8/20): on
+    trials 0-11 one seed each succeeds, on 12-13 ``3 - lost_by`` seeds do, 14-19 all do."""
+    seeds = [[4 * j <= i < 4 * j + 4 or i >= 14 or (12 <= i < 14 and j >= lost_by)
+              for i in range(20)] for j in range(3)]
+    return seeds, [i >= 12 for i in range(20)]
 
 
-def test_paired_trials_pair_trials_of_the_same_demonstration_only():
-    """Quick mode runs the baselines on the first demonstration only (``baseline_demos``):
-    SAC's trials on the second are left out, not paired with the first's."""
-    sac = _flags([(0, [True, False]), (1, [True, True]), (0, [False, False]), (1, [True, False])])
-    base = _flags([(0, [False, True])])
-    assert statistics.paired_trials(sac, base) == ([True, False, False, False],
-                                                   [False, True, False, True])
-    both = _flags([(0, [False, True]), (1, [True, True])])
-    assert statistics.paired_trials(sac, both)[1] == [False, True, True, True] * 2
+def _with_baseline(res, const, sac_rows, base_rows):
+    res["offset_sweep"] = sac_rows
+    res["baselines"] = {"adhesive-strip": {"n_basis": 500, "rows": base_rows, "searches": {
+        "constant": _search(const, [4]), "schedule": _search(const, [4])}}}
+    return res
 
 
-def test_the_verdict_pairs_sac_with_the_baseline_trial_by_trial(tmp_path):
-    """Rows that carry their trials' successes: the verdict counts the trials only one side
-    won (SAC's two training seeds each against the baseline's trials) and tests the split."""
+def test_the_comparison_counts_each_baseline_trial_once_and_the_seed_as_the_unit(tmp_path):
+    """Three seeds against the best constant at two offsets, each 20 trials: the sign test's n
+    is the 20 trials (not 60), its p-values Holm-adjusted over the two offsets, the cell gives
+    the per-seed rates with their bootstrap interval, and the verdict is "level" where the
+    interval of the difference holds zero (all three seeds lose trials 12-13) and "ahead" where
+    it does not (one seed loses them), with the same signs and so the same p."""
     res = _results(PAPER_ORDER, PAPER_ORDER, {100: 0.9, 1000: 0.8, 10_000: 0.5})
     const = "best constant K1200,25"
-    base = _cond("adhesive-strip", const, 6, 10)
-    base.update(_flags([(0, [True] * 6 + [False] * 4)]))
-    sac = _cond("adhesive-strip", "SAC", 19, 20)
-    sac.update(_flags([(0, [True] * 10), (0, [True] * 5 + [False] + [True] * 4)]))
-    res["offset_sweep"] = [sac]
-    res["baselines"] = {"adhesive-strip": {"n_basis": 500, "rows": [base], "searches": {
-        "constant": _search(const, [4]), "schedule": _search(const, [4])}}}
+    level, base = _three_seeds(3)
+    ahead, _ = _three_seeds(1)
+    res = _with_baseline(res, const, [_trials("SAC", 0.0, *level), _trials("SAC", 0.001, *ahead)],
+                         [_trials(const, o, base) for o in (0.0, 0.001)])
     text = " ".join(report.write_report(res, tmp_path).read_text().split())
-    assert ("0 mm: +35 pts (+5 to +64) vs best constant K1200,25 [paired trials: SAC alone "
-            "succeeded in 8, the baseline alone in 1, of 20; sign test p = 0.039]") in text
+    # p = 2 (1 + 14 + 91) / 2^14 = 0.0129 at each offset; Holm: 2 p at both
+    assert ("- 0 mm, SAC minus best constant K1200,25: +10 pts (-8 to +25); SAC ahead on 12 "
+            "trials, the baseline on 2, of 20: sign test p = 0.013, Holm 0.026: **level**; per "
+            "seed 50 %, 50 %, 50 % vs 40 %, P(improvement) 1.00 (1.00-1.00)") in text
+    assert ("- 1 mm, SAC minus best constant K1200,25: +17 pts (+7 to +25); SAC ahead on 12 "
+            "trials, the baseline on 2, of 20: sign test p = 0.013, Holm 0.026: **ahead**; per "
+            "seed 50 %, 60 %, 60 % vs 40 %, P(improvement) 1.00 (1.00-1.00)") in text
+    assert ("**adhesive-strip: learned adaptation against the best baseline, of 2 offsets: "
+            "ahead at 1, behind at 0, level at 1**") in text
+    # seeds 50, 60, 60 %: a resample's mean is 50 % with chance 1/27 > 2.5 %, 60 % with 8/27
+    assert ("**57 %** (34/60; training seeds 50 %, 60 %, 60 %: mean 57 %, IQM 57 % (95 % "
+            "bootstrap over seeds 50 %-60 %))") in text
+    assert "### How learned methods are compared" in text and "each trial once" in text
+    assert "beats" not in text and "clearly" not in text
+
+
+def test_one_training_seed_has_no_interval_across_seeds(tmp_path):
+    """One seed: the comparison is McNemar's exact test of its trials, and no interval across
+    seeds is made up (P(improvement) of one seed is 0, 1/2 or 1, said so)."""
+    res = _results(PAPER_ORDER, PAPER_ORDER, {100: 0.9, 1000: 0.8, 10_000: 0.5})
+    const = "best constant K1200,25"
+    sac = _trials("SAC", 0.0, [True] * 10)
+    res = _with_baseline(res, const, [sac], [_trials(const, 0.0, [True] * 6 + [False] * 4)])
+    text = " ".join(report.write_report(res, tmp_path).read_text().split())
+    assert ("SAC ahead on 4 trials, the baseline on 0, of 10: sign test p = 0.12, Holm 0.12: "
+            "**level**; per seed 100 % vs 60 %, P(improvement) 1.00 (one training seed: no "
+            "interval across seeds)") in text
+    assert "**100 %** (10/10; 72 %-100 %; one training seed: no interval across seeds)" in text
+
+
+def test_the_paper_s_rate_is_read_against_the_interval_across_seeds():
+    """SAC's three seeds at 10/10 each: the pooled 30/30's Wilson interval (89-100 %) would
+    hold the paper's 97 %, the interval across the seeds (all 100 %) does not."""
+    res = _results(PAPER_ORDER, PAPER_ORDER, {100: 0.9, 1000: 0.8, 10_000: 0.5})
+    pooled = _cond("adhesive-strip", "SAC", 30, 30)
+    res["sac"]["evaluations"][0] = pooled
+    assert "inside our 95 % interval in 11 of 11 cells" in report.summary_paragraph(res)
+    res["sac"]["evaluations"][0] = _trials("SAC", 0.0, *[[True] * 10] * 3)
+    assert "inside our 95 % interval in 10 of 11 cells" in report.summary_paragraph(res)
 
 
 def test_report_judges_sac_against_the_searched_baselines(tmp_path):
     """SAC is compared with the better of the best constant and the schedule at every offset,
-    not with the paper's three; the peg, with no SAC, gets no claim."""
+    not with the paper's three; rows stored without their trials' successes are not judged;
+    the peg, with no SAC, gets no claim."""
     res = _results(PAPER_ORDER, {"low": 0.0, "middle": 0.6, "high": 0.7, "SAC": 0.9},
                    {100: 0.9, 1000: 0.8, 10_000: 0.5})
     const, sched = "best constant K1200,25", "schedule K=(2000, 40) -> (600, 13) at 5 N"
@@ -230,21 +279,45 @@ def test_report_judges_sac_against_the_searched_baselines(tmp_path):
             "constant": _search(const, [1, 4, 3]), "schedule": _search(sched, [2, 3])}},
         "peg-in-hole": {"n_basis": 100, "rows": peg, "searches": {
             "constant": _search(const, [4]), "schedule": _search(sched, [4])}}}
-    text = report.write_report(res, tmp_path).read_text()
+    text = " ".join(report.write_report(res, tmp_path).read_text().split())
     assert "### SAC against strong baselines" in text
     assert f"**{const}**, 4/4 validation trials (seed 2; 3 candidates" in text
-    # SAC 10/10 vs best 9/10 at 0 mm (+10), 9/10 vs 9/10 at 1 mm (+0): not a win everywhere
-    assert ("learned adaptation beats the best baseline at some offsets only** (1 of 2 "
-            "offsets, clearly at 0;") in text
-    # Newcombe's interval of 10/10 - 9/10 and of 9/10 - 9/10
-    assert "0 mm: +10 pts (-19 to +40) vs " + sched in text
-    assert "1 mm: +0 pts (-32 to +32) vs " + const in text
+    # SAC 10/10 against the schedule's 9/10 at 0 mm, 9/10 against the constant's 9/10 at 1 mm
+    assert (f"- 0 mm, SAC minus {sched}: 100 % vs 90 %; not judged (the rows were stored "
+            "without their trials' successes)") in text
+    assert f"- 1 mm, SAC minus {const}: 90 % vs 90 %; not judged" in text
+    assert ("of 2 offsets: ahead at 0, behind at 0, level at 0, not judged at 2**") in text
     assert "**peg-in-hole: no learned adaptation was run on this task**" in text
+
+
+def test_the_ablation_is_holm_corrected_over_its_cells(tmp_path):
+    """Three ablation cells, one seed each, 12 trials: a variant ahead on 9 trials and behind on
+    1 (p = 2 (1 + 10) / 2^10 = 0.021), another ahead on 8 and behind on 1 (p = 0.039), one alike
+    (p = 1): Holm gives 0.064, 0.078 and 1, so all three are level, though two intervals of the
+    difference lie above zero."""
+    res = _results(PAPER_ORDER, PAPER_ORDER, {100: 0.9, 1000: 0.8, 10_000: 0.5})
+    one, two = "SAC trained at 0-3 mm", "SAC with its rate at 20 Hz"
+    res["sac"]["variants"] = [{"method": one}, {"method": two}]
+    sac0, sac1 = [i >= 10 for i in range(12)], [i >= 9 for i in range(12)]
+    res["offset_sweep"] = [
+        _trials("SAC", 0.0, sac0), _trials("SAC", 0.001, sac1),
+        _trials(one, 0.0, [i < 9 or i == 11 for i in range(12)]),
+        _trials(one, 0.001, [i < 8 or i >= 10 for i in range(12)]),
+        _trials(two, 0.0, sac0)]
+    text = report.write_report(res, tmp_path).read_text()
+    assert "Holm-adjusted over this table's 3 cells" in " ".join(text.split())
+    assert (f"| {one} | 83 % vs 17 %: +67 pts (+25 to +100); the variant ahead on 9 trials, SAC "
+            "on 1, of 12: sign test p = 0.021, Holm 0.064: **level**; per seed 83 % vs 17 %, "
+            "P(improvement) 1.00 (one training seed: no interval across seeds) | 83 % vs 25 %: "
+            "+58 pts (+17 to +92); the variant ahead on 8 trials, SAC on 1, of 12: sign test "
+            "p = 0.039, Holm 0.078: **level**;") in text
+    assert (f"| {two} | 17 % vs 17 %: +0 pts (+0 to +0); the variant ahead on 0 trials, SAC on "
+            "0, of 12: sign test p = 1, Holm 1: **level**;") in text
 
 
 def test_report_puts_peg_sac_beside_its_baselines_and_tabulates_the_ablation(tmp_path):
     """With SAC on the peg, its rows join the peg's baseline table and get a verdict; each
-    training variant's cell is its success minus the paper's SAC's at the same offset."""
+    training variant's cell is its success against the paper's SAC's at the same offset."""
     res = _results(PAPER_ORDER, {"low": 0.0, "middle": 0.6, "high": 0.7, "SAC": 0.9},
                    {100: 0.9, 1000: 0.8, 10_000: 0.5})
     const, sched = "best constant K1200,25", "schedule K=(2000, 40) -> (600, 13) at 5 N"
@@ -264,25 +337,14 @@ def test_report_puts_peg_sac_beside_its_baselines_and_tabulates_the_ablation(tmp
         "constant": _search(const, [4]), "schedule": _search(sched, [4])}}}
     text = " ".join(report.write_report(res, tmp_path).read_text().split())
     # against the better searched baseline (not the paper's K600,13): 10 vs 9, 6 vs 4 of 10
-    assert "**peg-in-hole: learned adaptation beats the best baseline at every offset** " \
-        "(2 of 2 offsets, clearly at 0;" in text
-    assert "0 mm: +10 pts (-19 to +40) vs " + const in text
-    assert "2 mm: +20 pts (-21 to +53) vs " + const in text
+    assert "**peg-in-hole: learned adaptation against the best baseline, of 2 offsets:" in text
+    assert f"- 0 mm, SAC minus {const}: 100 % vs 90 %; not judged" in text
+    assert f"- 2 mm, SAC minus {const}: 60 % vs 40 %; not judged" in text
     assert "### Ablation: what each training option buys" in text
     # strip: 8/10 vs SAC 10/10 at 0 mm, 10/10 vs 9/10 at 1 mm; peg: 9/10 vs 6/10 at 2 mm
-    assert f"| {ranged} | -20 pts (80 % vs 100 %) | +10 pts (100 % vs 90 %) |" in text
-    assert f"| {ranged} | - | +30 pts (90 % vs 60 %) |" in text
-
-
-def test_sac_cells_give_the_spread_across_training_seeds(tmp_path):
-    res = _results(PAPER_ORDER, {"low": 0.0, "middle": 0.6, "high": 0.7, "SAC": 0.9},
-                   {100: 0.9, 1000: 0.8, 10_000: 0.5})
-    sac = res["sac"]["evaluations"][0]
-    sac.update(per_train_seed=[{"train_seed": 1, "n": 5, "successes": 5, "success_rate": 1.0},
-                               {"train_seed": 11, "n": 5, "successes": 4, "success_rate": 0.8}],
-               train_rate_min=0.8, train_rate_max=1.0, train_rate_sd=0.1414)
-    text = report.write_report(res, tmp_path).read_text()
-    assert "training seeds 80 %-100 %, sd 14 pts" in text
+    assert (f"| {ranged} | 80 % vs 100 %; not judged (no per-trial successes stored) | 100 % vs "
+            "90 %; not judged (no per-trial successes stored) |") in text
+    assert f"| {ranged} | - | 90 % vs 60 %; not judged (no per-trial successes stored) |" in text
 
 
 def test_summary_reports_disagreement():

@@ -173,3 +173,93 @@ def test_probability_of_improvement_interval_spans_the_seeds_and_is_reproducible
     assert statistics.probability_of_improvement(x, y, n_resamples=1000, seed=5) == (p, ci)
     one = statistics.probability_of_improvement([0.9], 0.8)
     assert one[0] == 1.0 and all(math.isnan(v) for v in one[1])
+
+
+def _row(*blocks):
+    """A row's ``trial_successes`` and ``per_demo`` from ``(demo seed, successes)`` blocks, in
+    the order a SAC row lists them (run by run, each run's demonstrations)."""
+    return {"trial_successes": [bool(x) for _, f in blocks for x in f],
+            "per_demo": [{"demo_seed": d, "n": len(f), "successes": sum(f)} for d, f in blocks]}
+
+
+def test_paired_by_trial_counts_each_baseline_trial_once():
+    """Three training seeds on the trials of one demonstration against a baseline's: a (3, 4)
+    and a (1, 4) array, not the baseline's four trials repeated for each seed."""
+    seeds = [[1, 1, 0, 0], [1, 1, 1, 1], [0, 1, 0, 1]]
+    sac, base = _row(*((0, f) for f in seeds)), _row((0, [1, 0, 0, 1]))
+    a, b = statistics.paired_by_trial(sac, base)
+    assert a.tolist() == seeds and b.tolist() == [[1, 0, 0, 1]]
+    assert statistics.paired_difference(a, b).trials == 4
+
+
+def test_paired_by_trial_pairs_the_demonstrations_both_ran():
+    """SAC on two demonstrations (two seeds each), the baseline on the first only (quick mode's
+    ``baseline_demos``): the second's trials are left out, not paired with the first's."""
+    sac = _row((0, [1, 0]), (1, [1, 1]), (0, [0, 0]), (1, [1, 0]))
+    a, b = statistics.paired_by_trial(sac, _row((0, [0, 1])))
+    assert a.tolist() == [[1, 0], [0, 0]] and b.tolist() == [[0, 1]]
+    a, b = statistics.paired_by_trial(sac, _row((0, [0, 1]), (1, [1, 1])))
+    assert a.tolist() == [[1, 0, 1, 1], [0, 0, 1, 0]] and b.tolist() == [[0, 1, 1, 1]]
+    empty = statistics.paired_by_trial({}, _row((0, [0, 1])))
+    assert empty[0].size == empty[1].size == 0
+    with pytest.raises(ValueError, match="different number of training seeds"):
+        statistics.paired_by_trial(_row((0, [1]), (1, [1]), (0, [1])), _row((0, [1]), (1, [0])))
+
+
+def test_paired_difference_averages_the_seeds_on_each_trial():
+    """Two seeds against six baseline successes of ten: per trial 0 (five times), 1/2 - 1 (the
+    second seed's failure on trial 5) and 1 - 0 (four times): mean 0.35; SAC ahead on 4 trials
+    and behind on 1 of 10 (not 8 and 1 of 20 as pooling the seeds would count), sign test
+    2 (1 + 5) / 2^5."""
+    sac = [[1] * 10, [1] * 5 + [0] + [1] * 4]
+    base = [[1] * 6 + [0] * 4]
+    pair = statistics.paired_difference(sac, base, n_resamples=2000)
+    assert pair.difference == pytest.approx(0.35)
+    assert (pair.a_ahead, pair.b_ahead, pair.trials) == (4, 1, 10)
+    assert pair.p == pytest.approx(12 / 32)
+    assert pair.low <= pair.difference <= pair.high
+    one = statistics.paired_difference(sac[0], base, n_resamples=2000)  # McNemar's exact test
+    assert (one.a_ahead, one.b_ahead, one.trials, one.p) == (4, 0, 10, pytest.approx(2 / 16))
+
+
+def test_the_paired_interval_is_the_bootstrap_of_the_trials():
+    """One trial won of 20, the rest alike: a resample holds X ~ Bin(20, 1/20) wins, and
+    P(X = 0) = 0.358 > 2.5 %, P(X <= 2) = 0.925 and P(X <= 3) = 0.984 straddle 97.5 %: the
+    percentile interval is (0, 3 / 20). Every trial alike: the point, not a bootstrap."""
+    pair = statistics.paired_difference([1] + [0] * 19, [0] * 20)
+    assert (pair.low, pair.high) == pytest.approx((0.0, 0.15), abs=1e-12)
+    alike = statistics.paired_difference([[1, 1, 1], [0, 0, 0]], [[0, 0, 0]])  # +1/2 each
+    assert (alike.difference, alike.low, alike.high) == (0.5, 0.5, 0.5)
+    assert math.isnan(statistics.paired_difference([1], [0]).low)
+
+
+def _three_seeds(second_half):
+    """Three seeds on 20 trials against a baseline that succeeds on trials 12-19: on 0-11 one
+    seed succeeds (+1/3 each), on 12-13 ``second_half`` of the seeds do (then 14-19 alike)."""
+    a = np.zeros((3, 20))
+    for j in range(3):
+        a[j, 4 * j:4 * j + 4] = 1
+    a[:second_half, 12:14] = 1
+    a[:, 14:] = 1
+    b = np.zeros((1, 20))
+    b[0, 12:] = 1
+    return a, b
+
+
+def test_the_verdict_flips_when_the_interval_s_lower_bound_crosses_zero():
+    """The same signs (SAC ahead on 12 trials, behind on 2: p = 2 (1 + 14 + 91) / 2^14) with
+    the two lost trials lost by all three seeds or by one: only the interval moves, and with
+    it the verdict."""
+    level, ahead = (statistics.paired_difference(*_three_seeds(k)) for k in (0, 2))
+    assert level.p == ahead.p == pytest.approx(212 / 2 ** 14)
+    assert (level.difference, ahead.difference) == pytest.approx((2 / 20, (4 - 2 / 3) / 20))
+    assert level.low < 0 < ahead.low
+    assert statistics.verdict(level.low, level.high, level.p) == "level"
+    assert statistics.verdict(ahead.low, ahead.high, ahead.p) == "ahead"
+    # the rule itself, at the bound and at the level
+    assert statistics.verdict(1e-9, 0.2, 0.01) == "ahead"
+    assert statistics.verdict(0.0, 0.2, 0.01) == "level"
+    assert statistics.verdict(-0.2, -1e-9, 0.01) == "behind"
+    assert statistics.verdict(0.1, 0.2, 0.051) == "level"  # the adjusted test must agree
+    assert statistics.verdict(0.1, 0.2, 0.05) == "ahead"
+    assert statistics.verdict(float("nan"), float("nan"), float("nan")) == "level"

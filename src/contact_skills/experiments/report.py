@@ -3,26 +3,29 @@
 :func:`write_report` reads only the results dictionary of
 :func:`contact_skills.experiments.reproduction.reproduce` (also saved as ``results.json``), so a
 report can be rewritten from a saved run. Every sentence that compares us with the paper is
-computed from the numbers (rank orders, 95 % Wilson intervals, the offset's effect per method),
-none is written in advance.
+computed from the numbers (rank orders, 95 % Wilson intervals, the offset's effect per method,
+the comparisons of :mod:`.comparisons`), none is written in advance.
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
 from contact_skills.core.provenance import provenance_line
-from contact_skills.experiments.statistics import (
-    difference_interval,
-    paired_counts,
-    paired_trials,
-    sign_test,
-    wilson,
+from contact_skills.experiments.comparisons import (
+    METHOD,
+    ablation,
+    baseline_verdict,
+    method_table,
+    pct,
+    peg_sac_rows,
+    row_interval,
+    seed_cell,
 )
+from contact_skills.experiments.statistics import difference_interval
 
 __all__ = ["PAPER_PEG", "PAPER_STRIP", "errors_split", "knob_value", "summary_paragraph",
            "table_rows", "write_fidelity_report", "write_report"]
@@ -36,23 +39,24 @@ _METHODS = ("low", "middle", "high", "SAC")
 _STIFF = {"low": "(50, 0.5)", "middle": "(605, 13)", "high": "(2000, 40)", "SAC": ""}
 
 
-def _pct(x: float) -> str:
-    return "n/a" if x is None or math.isnan(x) else f"{100 * x:.0f} %"
-
-
 def _ours(r: Mapping[str, Any] | None) -> str:
+    """A cell of ours: the rate with its counts; for a row of one policy (a baseline, or SAC
+    trained once, which says so) the Wilson interval of its trials; for a learned row of
+    several training seeds the rates across them (:func:`.comparisons.seed_cell`: trials of
+    different policies are not alike, so no interval pools them); the spread across
+    demonstrations where there are several."""
     if r is None or not r.get("n"):
         return "not run"
-    lo, hi = wilson(r["successes"], r["n"])
-    text = f"**{_pct(r['success_rate'])}** ({r['successes']}/{r['n']}; {_pct(lo)}-{_pct(hi)})"
-    if len(r.get("per_train_seed", ())) > 1:
-        text += (f"; training seeds {_pct(r['train_rate_min'])}-{_pct(r['train_rate_max'])}, "
-                 f"sd {100 * r['train_rate_sd']:.0f} pts")
+    text = f"**{pct(r['success_rate'])}** ({r['successes']}/{r['n']}"
+    seeds = len(r.get("per_train_seed", ()))
+    lo, hi = row_interval(r)
+    trials = f"; {pct(lo)}-{pct(hi)}" if seeds < 2 else ""  # one policy's trials: Wilson
+    text += trials + (f"; {seed_cell(r)})" if seeds else ")")
     # a SAC row's per_demo holds one entry per training seed and demonstration: a spread
     # "across demos" of one demonstration would be the seeds' again
     if len({d["demo_seed"] for d in r.get("per_demo", ())}) > 1:
         what = "demos" if len(r.get("per_train_seed", ())) <= 1 else "demo x training seed"
-        text += (f"; {what} {_pct(r['rate_min'])}-{_pct(r['rate_max'])}, "
+        text += (f"; {what} {pct(r['rate_min'])}-{pct(r['rate_max'])}, "
                  f"sd {100 * r['rate_sd']:.0f} pts")
     return text
 
@@ -109,8 +113,8 @@ def summary_paragraph(results: Mapping[str, Any]) -> str:
     if not rows:
         return "No condition of Table I has been run yet."
     parts = []
-    inside = [r for r in rows if wilson(r["ours"]["successes"], r["ours"]["n"])[0] - 1e-9
-              <= r["paper"] <= wilson(r["ours"]["successes"], r["ours"]["n"])[1] + 1e-9]
+    inside = [r for r in rows if row_interval(r["ours"])[0] - 1e-9 <= r["paper"]
+              <= row_interval(r["ours"])[1] + 1e-9]
     n_min = min(r["ours"]["n"] for r in rows)
     n_max = max(r["ours"]["n"] for r in rows)
     n_txt = f"{n_min}" if n_min == n_max else f"{n_min}-{n_max}"
@@ -144,8 +148,8 @@ def summary_paragraph(results: Mapping[str, Any]) -> str:
             f"successful method (paper: SAC).")
     far = max(rows, key=lambda r: abs(r["ours"]["success_rate"] - r["paper"]))
     key = f"{far['key']:,} basis" if far["group"] == "peg" else f"{far['key']}, {far['group']}"
-    parts.append(f"The largest difference is {key}: {_pct(far['ours']['success_rate'])} "
-                 f"against the paper's {_pct(far['paper'])}.")
+    parts.append(f"The largest difference is {key}: {pct(far['ours']['success_rate'])} "
+                 f"against the paper's {pct(far['paper'])}.")
     return " ".join(parts)
 
 
@@ -157,25 +161,19 @@ def _table(results: Mapping[str, Any]) -> str:
     lines = [("| # BFs | paper | ours | stiffness (K^p, K^o) | paper | ours | paper, 1 mm shift "
               "| ours, 1 mm shift |"), "|---:|---:|---|---|---:|---|---:|---|"]
     for i in range(4):
-        left = (f"| {peg[i]['key']:,} | {_pct(peg[i]['paper'])} | {_ours(peg[i]['ours'])} "
+        left = (f"| {peg[i]['key']:,} | {pct(peg[i]['paper'])} | {_ours(peg[i]['ours'])} "
                 if i < len(peg) else "| - | - | - ")
         m = orig[i]["key"]
-        lines.append(left + f"| {m} {_STIFF[m]} | {_pct(orig[i]['paper'])} | "
-                     f"{_ours(orig[i]['ours'])} | {_pct(off[i]['paper'])} | "
+        lines.append(left + f"| {m} {_STIFF[m]} | {pct(orig[i]['paper'])} | "
+                     f"{_ours(orig[i]['ours'])} | {pct(off[i]['paper'])} | "
                      f"{_ours(off[i]['ours'])} |")
     return "\n".join(lines)
-
-
-def _peg_sac_rows(results: Mapping[str, Any]) -> list[Mapping[str, Any]]:
-    """SAC's and its variants' rows on peg-in-hole (none unless ``sac_peg`` ran)."""
-    peg = results["sac"].get("peg") or {}
-    return list(peg.get("evaluations", [])) + list(peg.get("variant_rows", []))
 
 
 def _failures(results: Mapping[str, Any]) -> str:
     return _failures_table(list(results["peg"]) + list(results["strip"])
                            + list(results["sac"]["evaluations"]) + list(results["offset_sweep"])
-                           + _peg_sac_rows(results) + [results["auto_basis"]["result"]])
+                           + peg_sac_rows(results) + [results["auto_basis"]["result"]])
 
 
 def _failures_table(conds: Sequence[Mapping[str, Any]]) -> str:
@@ -193,7 +191,7 @@ def _failures_table(conds: Sequence[Mapping[str, Any]]) -> str:
         fails = "; ".join(f"{k}: {v}" for k, v in r["failures"].items()) or "none"
         early = "; ".join(f"{k}: {v}" for k, v in r.get("successes_not_completed", {}).items())
         lines.append(f"| {r['task']} | {r['n_basis']:,} | {r['method']} | "
-                     f"{1e3 * r['offset_y']:g} mm | {r['n']} | {_pct(r['success_rate'])} | "
+                     f"{1e3 * r['offset_y']:g} mm | {r['n']} | {pct(r['success_rate'])} | "
                      f"{fails} | {errors_split(r)} | {early or 'none'} |")
     return "\n".join(lines)
 
@@ -220,23 +218,10 @@ def _fig(results: Mapping[str, Any], name: str, caption: str) -> str:
     return f"![{caption}]({path})\n\n*{caption}*" if path else f"*({caption}: not drawn)*"
 
 
-def _method_table(rows: Sequence[Mapping[str, Any]], offsets: Sequence[float],
-                  fmt: Callable[[Mapping[str, Any]], str]) -> str:
-    """A Markdown table, a row per method (in order of appearance) and a column per offset,
-    each cell ``fmt(summary)`` or ``-``."""
-    cell = {(r["method"], r["offset_y"]): r for r in rows}
-    lines = ["| method | " + " | ".join(f"{1e3 * o:g} mm" for o in offsets) + " |",
-             "|---|" + "---:|" * len(offsets)]
-    for m in dict.fromkeys(r["method"] for r in rows):
-        lines.append(f"| {m} | " + " | ".join(
-            fmt(cell[(m, o)]) if (m, o) in cell else "-" for o in offsets) + " |")
-    return "\n".join(lines)
-
-
 def _sweep(results: Mapping[str, Any]) -> str:
     rows = results["offset_sweep"]
-    return _method_table(rows, sorted({r["offset_y"] for r in rows}),
-                         lambda r: _pct(r["success_rate"]))
+    return method_table(rows, sorted({r["offset_y"] for r in rows}),
+                         lambda r: pct(r["success_rate"]))
 
 
 def _validation(sac: Mapping[str, Any]) -> str:
@@ -261,53 +246,6 @@ def _search_line(kind: str, search: Mapping[str, Any], task: str, which: str) ->
             + search_rules(search, task, which))
 
 
-def _verdict(task: str, cell: Mapping[tuple[str, float], Mapping[str, Any]],
-             baselines: Sequence[str], offsets: Sequence[float]) -> str:
-    """One sentence: does SAC beat the best of ``baselines`` at each offset, and by how much
-    (the difference with its :func:`difference_interval`, "clearly" where that excludes 0; and
-    paired trial by trial, :func:`paired_trials` counted by :func:`paired_counts` with its
-    :func:`sign_test`, where the rows carry their trials' successes)."""
-    if not any(("SAC", o) in cell for o in offsets):
-        return (f"**{task}: no learned adaptation was run on this task**, so nothing is claimed "
-                "for it; the baselines stand alone.")
-    gaps = []  # (offset, SAC minus the best baseline, that baseline, the difference's interval)
-    for o in offsets:
-        if ("SAC", o) not in cell:
-            continue
-        sac = cell[("SAC", o)]
-        best = max((cell[(b, o)] for b in baselines if (b, o) in cell),
-                   key=lambda r: r["success_rate"], default=None)
-        if best is not None:
-            gaps.append((o, sac["success_rate"] - best["success_rate"], best,
-                         difference_interval(sac["successes"], sac["n"], best["successes"],
-                                             best["n"])))
-    wins = [g for g in gaps if g[1] > 0]
-    clear = [g for g in gaps if g[3][0] > 0]
-
-    def paired(o: float, best: Mapping[str, Any]) -> str:
-        sac, base = paired_trials(cell[("SAC", o)], best)
-        if not sac:
-            return ""
-        a_only, b_only, pairs = paired_counts(sac, base)
-        return (f" [paired trials: SAC alone succeeded in {a_only}, the baseline alone in "
-                f"{b_only}, of {pairs}; sign test p = {sign_test(a_only, b_only):.2g}]")
-
-    spread = ", ".join(
-        f"{1e3 * o:g} mm: {100 * d:+.0f} pts ({100 * lo:+.0f} to {100 * hi:+.0f}) vs "
-        f"{b['method']}{paired(o, b)}" for o, d, b, (lo, hi) in gaps)
-    verdict = ("beats the best baseline at every offset" if len(wins) == len(gaps) else
-               "beats the best baseline at no offset" if not wins else
-               "beats the best baseline at some offsets only")
-    seeds = max((len(cell[("SAC", o)].get("per_train_seed", ())) for o, *_ in gaps),
-                default=1)
-    caveat = (f"SAC pools {seeds} training seeds; their spread is in the table." if seeds > 1
-              else "SAC was trained once (one training seed), so its spread across training "
-                   "seeds is not measured.")
-    return (f"**{task}: learned adaptation {verdict}** ({len(wins)} of "
-            f"{len(gaps)} offsets, clearly at {len(clear)}; SAC minus the best constant or "
-            f"schedule, with its 95 % interval: {spread}). " + caveat)
-
-
 def _baselines(results: Mapping[str, Any]) -> str:
     base = results.get("baselines") or {}
     if not base:
@@ -320,7 +258,7 @@ def _baselines(results: Mapping[str, Any]) -> str:
     for task, b in base.items():
         rows = list(b["rows"])
         rows += (list(results["offset_sweep"]) if task == "adhesive-strip"
-                 else _peg_sac_rows(results))
+                 else peg_sac_rows(results))
         offsets = sorted({r["offset_y"] for r in b["rows"]})
         cell = {(r["method"], r["offset_y"]): r for r in rows}
         searched = [m for m in dict.fromkeys(r["method"] for r in b["rows"])
@@ -332,39 +270,9 @@ def _baselines(results: Mapping[str, Any]) -> str:
             + _search_line("best constant", b["searches"]["constant"], task, "constant") + "\n"
             + _search_line("best threshold schedule", b["searches"]["schedule"], task,
                            "schedule") + "\n\n"
-            + _method_table(rows, offsets, _ours) + "\n\n"
-            + _verdict(task, cell, searched, offsets))
+            + method_table(rows, offsets, _ours) + "\n\n"
+            + baseline_verdict(task, cell, searched, offsets))
     return "\n\n".join(parts)
-
-
-def _ablation(results: Mapping[str, Any]) -> str:
-    """What each training option buys: every variant's success minus the paper's SAC's, per task
-    and offset, with both rates."""
-    sac = results["sac"]
-    tasks = [("adhesive-strip", list(results["offset_sweep"]), sac.get("variants", []))]
-    if sac.get("peg"):
-        tasks.append(("peg-in-hole", _peg_sac_rows(results), sac["peg"].get("variants", [])))
-    parts = []
-    for task, rows, variants in tasks:
-        names = [v["method"] for v in variants]
-        if not names:
-            continue
-        cell = {(r["method"], r["offset_y"]): r for r in rows}
-        offsets = sorted({o for m, o in cell if m == "SAC"})
-
-        def fmt(r: Mapping[str, Any]) -> str:
-            base = cell.get(("SAC", r["offset_y"]))  # noqa: B023 (fmt is used in this iteration only)
-            if base is None:
-                return _pct(r["success_rate"])
-            d = 100 * (r["success_rate"] - base["success_rate"])
-            return f"{d:+.0f} pts ({_pct(r['success_rate'])} vs {_pct(base['success_rate'])})"
-
-        picked = [r for r in rows if r["method"] in names]
-        parts.append(f"#### {task}\n\nEach variant changes one thing from the paper's training "
-                     "(its settings are in the method's name); cell: its success minus the "
-                     "paper's SAC's on the same test trials, pooled over training seeds and "
-                     "demonstrations.\n\n" + _method_table(picked, offsets, fmt))
-    return "\n\n".join(parts) if parts else "*(not run: no training variants in this mode)*"
 
 
 def _auto(results: Mapping[str, Any]) -> str:
@@ -548,7 +456,7 @@ def _sensitivity(results: Mapping[str, Any]) -> str:
     for key in dict.fromkeys(r["knob"] for r in rows):
         for v in dict.fromkeys(knob_value(r["value"]) for r in rows if r["knob"] == key):
             chosen = v == knob_value(knobs.get(key, {}).get("chosen"))
-            vals = [_pct(cells[(key, v, m)]["success_rate"]) if (key, v, m) in cells else "-"
+            vals = [pct(cells[(key, v, m)]["success_rate"]) if (key, v, m) in cells else "-"
                     for m in labels]
             lines.append(f"| {key} | {v}{' (chosen)' if chosen else ''} | " + " | ".join(vals)
                          + " |")
@@ -582,7 +490,7 @@ def _cell_failures(rows: Sequence[Mapping[str, Any]]) -> str:
         if r["successes"] < r["n"]:
             fails = "; ".join(f"{k}: {v}" for k, v in r["failures"].items())
             lines.append(f"| {r['knob']} | {knob_value(r['value'])} | {r['label']} | {r['n']} | "
-                         f"{_pct(r['success_rate'])} | {fails} | {errors_split(r)} |")
+                         f"{pct(r['success_rate'])} | {fails} | {errors_split(r)} |")
     return "\n".join(lines) if len(lines) > 2 else "*None.*"
 
 
@@ -698,7 +606,8 @@ def _opening(results: Mapping[str, Any]) -> str:
 
 Chang, Haninger et al., *Impedance Adaptation by Reinforcement Learning with Contact Dynamic
 Movement Primitives*, on the simulated Panda. Ours: success rate (successes/trials; 95 % Wilson
-interval).
+interval; for SAC of several training seeds, each seed's rate, their mean and IQM with a bootstrap
+interval over the seeds instead).
 
 {_table(results)}
 
@@ -743,13 +652,17 @@ def _beyond_paper(results: Mapping[str, Any]) -> str:
 
 {_fig(results, "offset_sweep", "Success against the base-frame offset, per method")}
 
+### How learned methods are compared
+
+{METHOD}
+
 ### SAC against strong baselines
 
 {_baselines(results)}
 
 ### Ablation: what each training option buys
 
-{_ablation(results)}
+{ablation(results)}
 
 ### Sensitivity to the declared modelling choices
 

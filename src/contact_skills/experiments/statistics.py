@@ -2,8 +2,8 @@
 statsmodels) rather than written by hand.
 
 Rates of trials: the Wilson interval of a success rate, Newcombe's interval of the difference
-of two, and the exact sign test of two rows paired trial by trial (trial ``i`` is alike in every
-condition).
+of two, and the exact sign test of the trials where one of two paired rows is ahead (trial ``i``
+is alike in every condition).
 
 Learned methods, where the training seed is the unit (Agarwal et al. 2021, "Deep Reinforcement
 Learning at the Edge of the Statistical Precipice", NeurIPS, the paper of the rliable library):
@@ -12,6 +12,13 @@ the mean and interquartile mean of the per-seed rates with a stratified bootstra
 (:func:`probability_of_improvement`). Many comparisons: Holm's family-wise correction
 (:func:`holm`).
 
+Two rows compared trial by trial with each trial counted once (:func:`paired_by_trial`,
+:func:`paired_difference`): on trial ``i`` a row's success averaged over its training seeds, so
+that a baseline's trial meets the seeds of a learned method once, not once per seed; the
+difference of the two rows is the mean of the per-trial differences, with a percentile bootstrap
+interval over the trials, and the exact sign test counts the trials where either side is ahead.
+:func:`verdict` reads an interval and a family-wise adjusted p-value as ahead, behind or level.
+
 scipy.stats and statsmodels are imported in the functions that use them, so that importing the
 report stays light.
 """
@@ -19,26 +26,33 @@ report stays light.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 __all__ = [
+    "ALPHA",
     "BOOTSTRAP_RESAMPLES",
+    "Paired",
     "difference_interval",
     "holm",
     "iqm",
-    "paired_counts",
-    "paired_trials",
+    "paired_by_trial",
+    "paired_difference",
     "probability_of_improvement",
     "seed_summary",
     "sign_test",
+    "verdict",
     "wilson",
 ]
 
 BOOTSTRAP_RESAMPLES = 50_000
 """Resamples of every bootstrap here: rliable's default (``reps=50000``)."""
+
+ALPHA = 0.05
+"""The family-wise level of every verdict here: 95 % intervals, adjusted p-values at most 0.05."""
 
 _NAN2 = (float("nan"), float("nan"))
 
@@ -70,35 +84,6 @@ def difference_interval(k1: int, n1: int, k2: int, n2: int,
     lo, hi = confint_proportions_2indep(k1, n1, k2, n2, method="newcomb", compare="diff",
                                         alpha=1 - confidence)
     return float(lo), float(hi)
-
-
-def paired_counts(a: Sequence[bool], b: Sequence[bool]) -> tuple[int, int, int]:
-    """Of the trial pairs ``(a[i], b[i])``, how many only ``a`` succeeded in, how many only
-    ``b``, and how many pairs there are."""
-    if len(a) != len(b):
-        raise ValueError(f"paired trials need equal lengths, got {len(a)} and {len(b)}")
-    a_only = sum(x and not y for x, y in zip(a, b, strict=True))
-    b_only = sum(y and not x for x, y in zip(a, b, strict=True))
-    return a_only, b_only, len(a)
-
-
-def paired_trials(a: Mapping[str, Any], b: Mapping[str, Any]) -> tuple[list[bool], list[bool]]:
-    """Two rows' trial successes, paired: trial ``i`` of a demonstration in ``a`` with trial
-    ``i`` of the same demonstration in ``b``. A row's ``trial_successes`` run in the order of its
-    ``per_demo`` blocks; a SAC row has one block per training seed and demonstration, each paired
-    with the baseline's block of that demonstration, and a demonstration the baseline did not run
-    on (``baseline_demos``) is left out. Empty if either row lacks its trials' successes."""
-    def blocks(row: Mapping[str, Any]) -> list[tuple[int, list[bool]]]:
-        flags, out, i = list(row.get("trial_successes", ())), [], 0
-        for d in row.get("per_demo", ()):
-            out.append((d["demo_seed"], flags[i:i + d["n"]]))
-            i += d["n"]
-        return out if flags and i == len(flags) else []
-
-    theirs = dict(blocks(b))
-    pairs = [(mine, theirs[demo]) for demo, mine in blocks(a)
-             if len(theirs.get(demo, ())) == len(mine)]
-    return ([x for mine, _ in pairs for x in mine], [y for _, other in pairs for y in other])
 
 
 def sign_test(a_only: int, b_only: int) -> float:
@@ -222,3 +207,96 @@ def holm(p_values: Sequence[float]) -> list[float]:
     if np.isnan(p).any() or (p < 0).any() or (p > 1).any():
         raise ValueError(f"p-values lie in [0, 1], got {p_values!r}")
     return [float(v) for v in multipletests(p, method="holm")[1]]
+
+
+def _seed_blocks(row: Mapping[str, Any]) -> dict[int, list[list[bool]]]:
+    """A row's trial successes by demonstration, one list per training seed: its
+    ``trial_successes`` run in the order of its ``per_demo`` blocks, and the ``j``-th block of a
+    demonstration is training seed ``j``'s (a SAC row lists its blocks run by run; a baseline
+    has one block per demonstration). Empty if the row lacks its trials' successes."""
+    flags, out, i = list(row.get("trial_successes", ())), {}, 0
+    for d in row.get("per_demo", ()):
+        out.setdefault(d["demo_seed"], []).append(flags[i:i + d["n"]])
+        i += d["n"]
+    return out if flags and i == len(flags) else {}
+
+
+def paired_by_trial(a: Mapping[str, Any], b: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """Two rows' trial successes, each trial once: ``(A, B)``, a (seeds of ``a``, trials) and a
+    (seeds of ``b``, trials) array of 0 and 1, column ``i`` the same trial (the same variation)
+    in both. The trials are those of every demonstration both rows ran, in ``a``'s order, where
+    every seed of both has the same number of them; a baseline is one "seed". Two (0, 0) arrays
+    if either row lacks its trials' successes or they share no demonstration."""
+    mine, theirs = _seed_blocks(a), _seed_blocks(b)
+    demos = [d for d in mine if d in theirs
+             and len({len(f) for f in mine[d] + theirs[d]}) == 1]
+    if not demos:
+        return np.zeros((0, 0)), np.zeros((0, 0))
+    for name, blocks in (("a", mine), ("b", theirs)):
+        if len({len(blocks[d]) for d in demos}) != 1:
+            raise ValueError(f"row {name} has a different number of training seeds on "
+                             "different demonstrations")
+
+    def matrix(blocks: dict[int, list[list[bool]]]) -> np.ndarray:
+        seeds = len(blocks[demos[0]])
+        return np.array([[x for d in demos for x in blocks[d][j]] for j in range(seeds)],
+                        dtype=float)
+
+    return matrix(mine), matrix(theirs)
+
+
+@dataclass(frozen=True)
+class Paired:
+    """Two rows compared trial by trial (:func:`paired_difference`): the mean over trials of
+    ``a``'s seed mean minus ``b``'s, its interval, on how many trials either side was ahead, of
+    how many, and the sign test's p-value (not yet corrected for a family)."""
+
+    difference: float
+    low: float
+    high: float
+    a_ahead: int
+    b_ahead: int
+    trials: int
+    p: float
+
+
+def paired_difference(a: ArrayLike, b: ArrayLike, *, confidence: float = 1 - ALPHA,
+                      n_resamples: int = BOOTSTRAP_RESAMPLES, seed: int = 0) -> Paired:
+    """``a`` against ``b``, each trial once: ``a`` and ``b`` are (seeds, trials) arrays of
+    successes (:func:`paired_by_trial`; a 1-D array is one seed). On trial ``i``, ``d_i`` is
+    ``a``'s success averaged over its seeds minus ``b``'s; the difference is the mean of the
+    ``d_i``, with the percentile bootstrap interval (``scipy.stats.bootstrap``, the trials
+    resampled with replacement, ``n_resamples`` times with the fixed ``random_state``
+    ``numpy.random.default_rng(seed)``), and the exact sign test (:func:`sign_test`) counts the
+    trials with ``d_i > 0`` against those with ``d_i < 0``, so its n is at most the number of
+    trials, whatever the seeds. With one seed a side this is McNemar's exact test. The interval
+    is of these trained policies on these trials: the seeds' spread is :func:`seed_summary`'s
+    and :func:`probability_of_improvement`'s. ``(nan, nan)`` with fewer than two trials."""
+    from scipy.stats import bootstrap
+
+    x, y = np.atleast_2d(np.asarray(a, dtype=float)), np.atleast_2d(np.asarray(b, dtype=float))
+    if x.shape[1] != y.shape[1]:
+        raise ValueError(f"paired trials need equal counts, got {x.shape[1]} and {y.shape[1]}")
+    d = x.mean(axis=0) - y.mean(axis=0)
+    ahead, behind = int((d > 0).sum()), int((d < 0).sum())
+    p = sign_test(ahead, behind)
+    if d.size < 2:
+        return Paired(float(d.mean()) if d.size else float("nan"), *_NAN2, ahead, behind,
+                      int(d.size), p)
+    if np.all(d == d[0]):  # every resample is the point: the bootstrap has nothing to vary
+        lo = hi = float(d[0])
+    else:
+        ci = bootstrap((d,), np.mean, n_resamples=n_resamples, vectorized=True, batch=10_000,
+                       confidence_level=confidence, method="percentile",
+                       random_state=np.random.default_rng(seed)).confidence_interval
+        lo, hi = float(ci.low), float(ci.high)
+    return Paired(float(d.mean()), lo, hi, ahead, behind, int(d.size), p)
+
+
+def verdict(low: float, high: float, p_adjusted: float, alpha: float = ALPHA) -> str:
+    """``"ahead"`` where the interval of the difference lies above zero and the family-wise
+    adjusted p-value (:func:`holm`) is at most ``alpha``, ``"behind"`` where it lies below zero
+    and the p-value is as small, ``"level"`` otherwise (also with no interval)."""
+    if not p_adjusted <= alpha:  # nan too
+        return "level"
+    return "ahead" if low > 0 else "behind" if high < 0 else "level"
