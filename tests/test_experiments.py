@@ -651,3 +651,14 @@ def test_offsets_beyond_the_table_s_run_on_the_first_sweep_demos_demonstrations(
     assert demos_at(full, 0.0005, demos=3) == 1 and demos_at(full, 0.001, demos=3) == 3
     everyone = Settings(sweep_demos=None)
     assert {demos_at(everyone, off) for off in everyone.sweep_offsets} == {None}
+
+
+def test_the_report_says_where_each_training_logged_or_why_none_did():
+    from contact_skills.experiments.report import _tensorboard
+
+    runs = [{"tensorboard": "/x/out/runs/sac-strip-seed1/tensorboard"},
+            {"tensorboard": "/x/out/runs/sac-strip-seed11/tensorboard"}]
+    line = _tensorboard(runs)
+    assert "`runs/sac-strip-seed1/tensorboard`, `runs/sac-strip-seed11/tensorboard`" in line
+    assert "not written" in _tensorboard([runs[0], {"tensorboard": None}])
+    assert "not written" in _tensorboard([{}])  # a run from before the logs were kept

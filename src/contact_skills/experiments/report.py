@@ -312,6 +312,18 @@ def _checks(results: Mapping[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _tensorboard(runs: Sequence[Mapping[str, Any]]) -> str:
+    """Where the SAC runs' TensorBoard logs are (each run's folder, ``runs/<run>/tensorboard``),
+    or why there are none."""
+    logs = [r.get("tensorboard") for r in runs]
+    if logs and all(logs):
+        where = ", ".join(f"`{Path(*Path(p).parts[-3:])}`" for p in logs)
+        return ("- TensorBoard: each training's scalars and its checkpoints' validation successes "
+                f"in {where} (`tensorboard --logdir runs`).")
+    return ("- TensorBoard: not written (the tensorboard package was not installed: "
+            "pip install -e \".[viz]\").")
+
+
 def _settings(results: Mapping[str, Any]) -> str:
     s = results["settings"]
     beyond = [f"SAC's {len(s['sac_seeds'])} training seeds (the paper trained once)"
@@ -344,6 +356,7 @@ def _settings(results: Mapping[str, Any]) -> str:
              f"Seed {run['train_seed']}: {run['episodes']} training episodes, run "
              f"{run['run_id']}, checkpoint {run['checkpoint_id']} (step {run['steps']:,}"
              f"{_validation(run)})." for run in sac.get("runs", [sac]))),
+        _tensorboard(sac.get("runs", [sac])),
         f"- Offset sweep: {offsets} mm along base +y.",
         f"- Wrench low-pass before the admittance controller: {cutoff}.",
         f"- Worker processes: {results.get('workers', 1)}.",
