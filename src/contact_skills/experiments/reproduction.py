@@ -56,6 +56,7 @@ from contact_skills.experiments.fixed_stiffness import (
     stage_strip_fixed,
     strip_checks,
 )
+from contact_skills.experiments.html_report import write_html
 from contact_skills.experiments.knobs import KNOBS
 from contact_skills.experiments.offset_sweep import stage_offset_sweep
 from contact_skills.experiments.sac import stage_sac
@@ -71,7 +72,8 @@ __all__ = ["json_default", "reproduce"]
 def reproduce(db: str | Path, out_dir: str | Path, quick: bool = False, workers: int = 1,
               progress: Progress | None = None, settings: Settings | None = None,
               executor: Executor | None = None, paper: bool = False) -> Path:
-    """Run every stage (reusing what the store has), write the figures and ``report.md``.
+    """Run every stage (reusing what the store has), write the figures, ``report.md`` and
+    ``report.html``.
 
     Parameters
     ----------
@@ -167,7 +169,9 @@ def reproduce(db: str | Path, out_dir: str | Path, quick: bool = False, workers:
     cpu["total"] = cpu_summary(whole, training.cpu_seconds, training.reused, training.chains)
     results["figures"] = figures
     (out / "results.json").write_text(json.dumps(results, indent=1, default=json_default))
-    return report.write_report(results, out)
+    report_md = report.write_report(results, out)
+    write_html(out)  # report.html beside it: the same report, its videos and episodes' commands
+    return report_md
 
 
 def json_default(o: Any) -> Any:
