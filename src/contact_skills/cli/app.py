@@ -15,7 +15,17 @@ from __future__ import annotations
 
 import typer
 
-from contact_skills.cli import check, demonstrations, execute, plot, reproduce, show, train, video
+from contact_skills.cli import (
+    check,
+    demonstrations,
+    execute,
+    export,
+    plot,
+    reproduce,
+    show,
+    train,
+    video,
+)
 from contact_skills.cli.common import Group
 from contact_skills.cli.robot import robot_app
 from contact_skills.cli.study import study_app
@@ -40,6 +50,7 @@ for _name, _command in (
     ("show", show.show),
     ("plot", plot.plot),
     ("video", video.video),
+    ("export", export.export),
     ("example", demonstrations.example),
     ("demo", demonstrations.demo_),
     ("execute", execute.execute),

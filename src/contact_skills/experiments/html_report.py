@@ -117,9 +117,10 @@ def _videos(out: Path, text: str) -> str:
 
 def episode_commands(episode_id: int) -> list[str]:
     """The commands that show episode ``episode_id`` again: its full-rate record (re-run and
-    hash-checked) and its video."""
+    hash-checked), its video and its rerun recording."""
     return [f"contact-skills show --episode {episode_id} --full",
-            f"contact-skills video --episode {episode_id} --out videos/episode-{episode_id}.mp4"]
+            f"contact-skills video --episode {episode_id} --out videos/episode-{episode_id}.mp4",
+            f"contact-skills export --episode {episode_id} --rerun rerun/episode-{episode_id}.rrd"]
 
 
 def _commands(out: Path) -> str:
