@@ -126,11 +126,11 @@ def test_plot_command_writes_the_png(stored, tmp_path, monkeypatch):
 def test_plot_figure_of_a_stored_episode(stored):
     """The command's figure from a real episode: F_d is the DMP's reference at the stored
     cycles, K^p the fixed stiffness."""
-    from contact_skills.cli.plot import _episode_series
+    from contact_skills.storage.persistence import record_with_reference
 
     db, (a, _), results = stored
     with Store(db) as s:
-        record, F_d = _episode_series(s, a, False, {})
+        record, F_d = record_with_reference(s, a)
         dmp = s.get_dmp(record.meta["dmp_id"])
     assert F_d.shape == record.wrench.shape
     ref = dmp.rollout(dt=1e-3).wrenches

@@ -46,10 +46,10 @@ def export(
             result = write_demonstration(rerun, store.get_demonstration(demo),
                                          name=f"demonstration-{demo}")
         else:
-            from contact_skills.cli.plot import _episode_series
+            from contact_skills.storage.persistence import record_with_reference
 
             # the record at full rate (re-run if compact) and F_d at its cycles, as `plot` draws
-            record, F_d = _episode_series(store, episode, True, {})
+            record, F_d = record_with_reference(store, episode, full=True)
             requests = request_cycles(store, episode, len(record))
             result = write_episode(rerun, record, F_d, requests, name=f"episode-{episode}")
             verified = record.meta.get("verified")

@@ -43,6 +43,7 @@ def plot(
     its per-axis median over the episode's first 0.1 s, by more than 1 N (norm); an episode
     that never does stays unshifted."""
     from contact_skills.experiments.plots import first_contact, plot_episodes
+    from contact_skills.storage.persistence import record_with_reference
 
     ids = list(episode or []) + (parse_seeds(episodes, "'--episodes'") if episodes else [])
     if not ids:
@@ -55,7 +56,7 @@ def plot(
     path = out or Path(f"episode-{'-'.join(map(str, ids))}.png")
     with open_store(db) as store:
         references: dict[int, Any] = {}
-        series = {_episode_label(store, i): _episode_series(store, i, full, references)
+        series = {_episode_label(store, i): record_with_reference(store, i, full, references)
                   for i in ids}
     path = plot_episodes(series, path, align=align)
     contacts = [first_contact(r.t, r.wrench) for r, _ in series.values()]
@@ -72,23 +73,3 @@ def _episode_label(store: Store, episode_id: int) -> str:
     why = f" ({ep.reason})" if ep.reason else ""
     return (f"episode {ep.id}: {ep.task} trial {ep.trial}, {ep.outcome}{why}, "
             f"{'success' if ep.success else 'failed'}")
-
-
-def _episode_series(store: Store, episode_id: int, full: bool, references: dict[int, Any]):
-    """The episode's record (re-run at full rate with ``full`` if it is stored compact) and its
-    DMP's wrench reference F_d at the record's cycles (F_d depends on the phase only, so the
-    DMP's own rollout at 1 ms gives it, whatever the trial's start or offset; ``references``
-    keeps each DMP's, by id)."""
-    import numpy as np
-
-    from contact_skills.storage.persistence import load_record, regenerate_record
-
-    record = load_record(store, episode_id)
-    if full and not record.meta["full_rate"]:
-        record = regenerate_record(store, episode_id)
-    dmp_id = record.meta["dmp_id"]
-    if dmp_id not in references:
-        references[dmp_id] = store.get_dmp(dmp_id).rollout(dt=1e-3).wrenches
-    F_d = references[dmp_id]
-    cycles = np.minimum(np.asarray(record.meta["cycles"]), len(F_d) - 1)
-    return record, F_d[cycles]

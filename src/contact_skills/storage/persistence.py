@@ -81,7 +81,7 @@ if TYPE_CHECKING:
 
 __all__ = ["CONTACT_FORCE", "DECIMATION", "EVENT_WINDOW", "RECORD_DTYPE", "SIMULATED",
            "RegenerationError", "atomic_write", "compact_cycles", "load_dmp", "load_record",
-           "record_hash", "regenerate_record", "save", "save_dmp",
+           "record_hash", "record_with_reference", "regenerate_record", "save", "save_dmp",
            "stored_spec", "write_text"]
 
 
@@ -248,6 +248,26 @@ def load_record(store: Store, episode_id: int) -> EpisodeRecord:
     cycles = ep.arrays["cycle"].astype(np.int64) if "cycle" in ep.arrays else np.arange(n)
     return EpisodeRecord(**arrays, outcome=Outcome(ep.outcome), reason=ep.reason or None,
                          meta=_meta(ep, cycles))
+
+
+def record_with_reference(store: Store, episode_id: int, full: bool = False,
+                          references: dict[int, NDArray[np.float64]] | None = None
+                          ) -> tuple[EpisodeRecord, NDArray[np.float64]]:
+    """The episode's record (re-run at full rate with ``full`` if it is stored compact,
+    :func:`regenerate_record`) and its DMP's wrench reference ``F_d`` at the record's cycles, as
+    the figures and the exports show them. ``F_d`` depends on the phase only, so the DMP's own
+    rollout at 1 ms gives it, whatever the trial's start or offset; ``references`` keeps each
+    DMP's, by id, across calls."""
+    record = load_record(store, episode_id)
+    if full and not record.meta["full_rate"]:
+        record = regenerate_record(store, episode_id)
+    references = {} if references is None else references
+    dmp_id = record.meta["dmp_id"]
+    if dmp_id not in references:
+        references[dmp_id] = store.get_dmp(dmp_id).rollout(dt=1e-3).wrenches
+    F_d = references[dmp_id]
+    cycles = np.minimum(np.asarray(record.meta["cycles"]), len(F_d) - 1)
+    return record, F_d[cycles]
 
 
 def regenerate_record(store: Store, episode_id: int) -> EpisodeRecord:
