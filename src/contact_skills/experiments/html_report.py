@@ -2,7 +2,8 @@
 
 :func:`write_html` turns the Markdown (with the ``markdown`` package and its ``tables``
 extension) into HTML with its stylesheet inline, keeps every figure and video by its path
-relative to the folder (any ``.mp4`` there is shown in a ``<video controls>``), and lists for
+relative to the folder (any ``.mp4`` there is shown once in a ``<video controls>``: where the
+Markdown shows or links it, else in a section of its own), and lists for
 each condition of Table I the commands that look again at each of its episodes
 (``contact-skills show --episode ID --full``, ``contact-skills video --episode ID --out ...``),
 read from the folder's ``results.json``. The page names no network address: the folder is the
@@ -60,6 +61,7 @@ for (const el of document.querySelectorAll('img, video')) {
 
 _URL = re.compile(r"\b(?:https?|ftp)://", re.IGNORECASE)
 _MP4_IMG = re.compile(r'<img alt="([^"]*)" src="([^"]+\.mp4)"\s*/?>')
+_MP4_LINK = re.compile(r'<a href="(?![a-z]+:)([^"]+\.mp4)">(.*?)</a>', re.IGNORECASE)
 
 
 def write_html(out_dir: str | Path) -> Path:
@@ -80,8 +82,10 @@ def write_html(out_dir: str | Path) -> Path:
                                 f"study) with this folder as its output first")
     text = source.read_text()
     body = markdown.markdown(text, extensions=["tables"], output_format="html")
-    # a video written into the Markdown as an image is a video here
+    # a video written into the Markdown as an image or as a link is a video here
     body = _MP4_IMG.sub(lambda m: _video(m.group(2), m.group(1)), body)
+    body = _MP4_LINK.sub(lambda m: _video(html.unescape(m.group(1)),
+                                          html.unescape(m.group(2))), body)
     body += _videos(out, text) + _commands(out)
     # no network address in the page: an external link keeps its text, not its target
     body = re.sub(r'<a href="[a-z]+://[^"]*">(.*?)</a>', r"\1", body, flags=re.IGNORECASE)

@@ -28,7 +28,7 @@ from contact_skills.experiments.comparisons import (
 from contact_skills.experiments.statistics import difference_interval
 
 __all__ = ["PAPER_PEG", "PAPER_STRIP", "errors_split", "knob_value", "summary_paragraph",
-           "table_rows", "write_fidelity_report", "write_report"]
+           "table_rows", "videos_section", "write_fidelity_report", "write_report"]
 
 PAPER_PEG = {100: 0.92, 1_000: 0.79, 10_000: 0.50}
 """Table I, peg-in-hole: success by basis count (100 trials each)."""
@@ -628,7 +628,41 @@ interval over the seeds instead).
 
 ## Failures per condition
 
-{_failures(results)}"""
+{_failures(results)}
+
+### Videos
+
+{videos_section(results)}"""
+
+
+def videos_section(results: Mapping[str, Any]) -> str:
+    """The Videos subsection: per Table I cell, links to its success's and its failure's video
+    (``results["videos"]``, of :func:`~contact_skills.experiments.trial_videos.
+    render_trial_videos`) with the episode's id, or why there is none."""
+    v = results.get("videos")
+    if not v:
+        return "*No videos in these results (written before reproduce rendered any).*"
+    w, h = v["size"]
+    head = (f"Per cell of Table I, {v['rule']}, each re-run from the store (its record checked "
+            f"against the stored one) and rendered at {w}x{h} pixels, {v['fps']:g} frames per "
+            "second of trial time (`contact-skills video --episode ID` renders any other).")
+    if v.get("skipped"):
+        head += f" No video could be rendered here: {v['skipped']}"
+
+    def link(entry: Mapping[str, Any], outcome: str) -> str:
+        pick = entry[outcome]
+        if pick is None:
+            return f"no {outcome} among its {entry['n']} trials"
+        if pick.get("path"):
+            return f"[episode {pick['episode_id']}, {outcome}]({pick['path']})"
+        why = f": {pick['error']}" if pick.get("error") else ""
+        return f"episode {pick['episode_id']}, {outcome}, not rendered{why}"
+
+    rows = [f"| {e['label']} | {link(e, 'success')} | {link(e, 'failure')} |" for e in v["cells"]]
+    if not rows:
+        return head + "\n\nNo cell of Table I has been run yet."
+    return "\n".join([head, "", "| cell | first success | first failure |", "|---|---|---|",
+                       *rows])
 
 
 def _paper_figures(results: Mapping[str, Any]) -> str:

@@ -21,6 +21,10 @@ Stages (each returns a small JSON-ready dict)
 7. :func:`~contact_skills.experiments.sensitivity.stage_sensitivity` (issue 11): each declared
    knob (:data:`contact_skills.experiments.knobs.KNOBS`) swept around its chosen value.
 
+After the figures, :func:`~contact_skills.experiments.trial_videos.render_trial_videos` renders
+each Table I cell's first success and first failure into ``videos/`` (skipped, with the reason in
+the report, where no video can be rendered).
+
 Every stage is made of conditions (:mod:`contact_skills.experiments.conditions`): what the store
 has is reused, only the missing trials run. :func:`reproduce` meters the executor, so that each
 stage's CPU-seconds (here and in the workers) are reported beside its wall time, with the time
@@ -62,6 +66,7 @@ from contact_skills.experiments.offset_sweep import stage_offset_sweep
 from contact_skills.experiments.sac import stage_sac
 from contact_skills.experiments.sensitivity import stage_sensitivity
 from contact_skills.experiments.settings import PEG, STRIP, Progress, Settings, quiet
+from contact_skills.experiments.trial_videos import render_trial_videos
 from contact_skills.runtime.engines import make_executor
 from contact_skills.runtime.executor import Executor, MeteredExecutor
 from contact_skills.storage.store import Store
@@ -80,7 +85,8 @@ def reproduce(db: str | Path, out_dir: str | Path, quick: bool = False, workers:
     db
         The SQLite store (created if missing); everything run is kept in it.
     out_dir
-        Where ``report.md``, ``results.json``, ``figures/`` and the SAC run directory go.
+        Where ``report.md``, ``results.json``, ``figures/``, ``videos/`` and the SAC run
+        directory go.
     quick
         :meth:`~contact_skills.experiments.settings.Settings.quick_mode` instead of the full mode
         (ignored if ``settings``).
@@ -165,6 +171,9 @@ def reproduce(db: str | Path, out_dir: str | Path, quick: bool = False, workers:
                    "strip_checks": checks, "sensitivity": sensitivity,
                    "knobs": [asdict(k) for k in KNOBS], "timings": timings, "cpu": cpu}
         figures = timed("figures", lambda: write_figures(store, results, settings, out))
+        # once Table I's rows exist: a success and a failure of each cell, never fatal
+        results["videos"] = timed("videos of Table I's trials", lambda: render_trial_videos(
+            store, results, out, progress=progress))
     timings["total"] = time.perf_counter() - t_all
     cpu["total"] = cpu_summary(whole, training.cpu_seconds, training.reused, training.chains)
     results["figures"] = figures
