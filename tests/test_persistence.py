@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import importlib
 import math
+import os
 import sqlite3
 from dataclasses import replace
 
@@ -205,3 +206,14 @@ def test_a_setting_stored_under_a_module_path_from_before_the_rehousing_still_de
     assert P._decode(stored) == Axia80()
     for old, new in P.RENAMED_MODULES.items():
         assert old != new and importlib.import_module(new).__name__ == new
+
+
+def test_a_file_written_atomically_has_the_mode_a_file_written_in_place_has(tmp_path):
+    old = os.umask(0o022)
+    try:
+        P.write_text(tmp_path / "report.md", "x")
+        (tmp_path / "plain.md").write_text("x")
+    finally:
+        os.umask(old)
+    mode = (tmp_path / "report.md").stat().st_mode & 0o777
+    assert mode == (tmp_path / "plain.md").stat().st_mode & 0o777 == 0o644

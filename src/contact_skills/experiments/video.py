@@ -396,8 +396,11 @@ def _expected_hash(store: Store, episode_id: int) -> tuple[str, str]:
 def _temporary(path: Path) -> Path:
     """A new empty file beside ``path`` with its suffix (ffmpeg picks the container by it)."""
     path.parent.mkdir(parents=True, exist_ok=True)
+    from contact_skills.storage.persistence import new_file_mode
+
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
     os.close(fd)
+    os.chmod(tmp, new_file_mode())  # mkstemp's 0o600 would stay with the renamed video
     return Path(tmp)
 
 

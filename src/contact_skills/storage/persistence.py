@@ -81,16 +81,28 @@ if TYPE_CHECKING:
 
 __all__ = ["CONTACT_FORCE", "DECIMATION", "EVENT_WINDOW", "RECORD_DTYPE", "SIMULATED",
            "RegenerationError", "atomic_write", "compact_cycles", "load_dmp", "load_record",
-           "record_hash", "record_with_reference", "regenerate_record", "save", "save_dmp",
-           "stored_spec", "write_text"]
+           "new_file_mode", "record_hash", "record_with_reference", "regenerate_record", "save",
+           "save_dmp", "stored_spec", "write_text"]
+
+
+def new_file_mode() -> int:
+    """The permissions a new file gets from ``open``: ``0o666`` less the process's umask.
+    ``tempfile.mkstemp`` makes its files ``0o600`` (owner only), which a file renamed into place
+    would keep; a report folder copied to a web server, or read by a colleague, needs the usual
+    mode."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
 
 
 def atomic_write(path: str | Path, write: Callable[[Path], None]) -> None:
-    """``write(tmp)`` to a temporary file beside ``path``, flush it, then rename it to ``path``."""
+    """``write(tmp)`` to a temporary file beside ``path``, flush it, then rename it to ``path``
+    (with :func:`new_file_mode`'s permissions, as a file written in place would have)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
     os.close(fd)
+    os.chmod(tmp, new_file_mode())
     try:
         write(Path(tmp))
         with open(tmp, "rb") as f:
