@@ -377,22 +377,6 @@ class VideoResult:
                 "verified": self.verified, "render_seconds": self.render_seconds}
 
 
-def _expected_hash(store: Store, episode_id: int) -> tuple[str, str]:
-    """The hash the re-run must match and what it is (as regenerate_record checks it)."""
-    from contact_skills.runtime.episode import SIMULATED
-    from contact_skills.storage.persistence import RegenerationError, load_record, record_hash
-
-    ep = store.get_episode(episode_id, with_arrays=False)
-    source = ep.metadata.get("source", SIMULATED)
-    if source != SIMULATED:
-        raise RegenerationError(f"episode {episode_id} ran on {source}, not in simulation: it "
-                                "cannot be re-run to render it (its stored record is the only "
-                                "one)")
-    if ep.record_hash is None:
-        return record_hash(load_record(store, episode_id).arrays()), "the stored arrays"
-    return ep.record_hash, "the stored hash"
-
-
 def _temporary(path: Path) -> Path:
     """A new empty file beside ``path`` with its suffix (ffmpeg picks the container by it)."""
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -411,7 +395,7 @@ def render_episode(store: Store, episode_id: int, out: str | Path, *, fps: float
     pixels, even, the timeline strip included. Checks the extra, the episode and OpenGL before
     the run; the file appears only once the re-run's record matched the stored hash."""
     from contact_skills.runtime.sim_rig import SimRig
-    from contact_skills.storage.persistence import RegenerationError, load_record, record_hash
+    from contact_skills.storage.persistence import expected_hash, load_record, verify_rerun
     from contact_skills.storage.persistence import stored_spec as spec_of
 
     width, height = (int(v) for v in size)
@@ -421,7 +405,7 @@ def render_episode(store: Store, episode_id: int, out: str | Path, *, fps: float
     if not fps > 0:
         raise ValueError(f"fps must be positive, got {fps}")
     imageio = import_imageio()
-    expected, against = _expected_hash(store, episode_id)
+    expected, against = expected_hash(store, store.get_episode(episode_id, with_arrays=False))
     stored = load_record(store, episode_id)
     spec = spec_of(store, store.get_episode(episode_id, with_arrays=False))
     rig = SimRig()
@@ -436,12 +420,7 @@ def render_episode(store: Store, episode_id: int, out: str | Path, *, fps: float
         frames = _write(imageio, tmp, ex, spec.source, view, stored, fps, strip,
                         f"episode {episode_id}: {spec.task.name} trial {spec.trial}")
         result = rig.end()
-        got = record_hash(result.record.arrays())
-        if got != expected:
-            raise RegenerationError(
-                f"episode {episode_id} re-ran differently: its record hashes to {got[:12]}..., "
-                f"{against} to {expected[:12]}... (the code, the DMP, the policy or the trial "
-                "settings changed since it was stored); no video written")
+        verify_rerun(episode_id, result.record, expected, against, "; no video written")
         os.replace(tmp, path)
     finally:
         view.close()

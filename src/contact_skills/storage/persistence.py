@@ -80,9 +80,9 @@ if TYPE_CHECKING:
     from contact_skills.dmp import ContactDMP
 
 __all__ = ["CONTACT_FORCE", "DECIMATION", "EVENT_WINDOW", "RECORD_DTYPE", "SIMULATED",
-           "RegenerationError", "atomic_write", "compact_cycles", "load_dmp", "load_record",
-           "new_file_mode", "record_hash", "record_with_reference", "regenerate_record", "save",
-           "save_dmp", "stored_spec", "write_text"]
+           "RegenerationError", "atomic_write", "compact_cycles", "expected_hash", "load_dmp",
+           "load_record", "new_file_mode", "record_hash", "record_with_reference",
+           "regenerate_record", "save", "save_dmp", "stored_spec", "verify_rerun", "write_text"]
 
 
 def new_file_mode() -> int:
@@ -299,23 +299,36 @@ def regenerate_record(store: Store, episode_id: int) -> EpisodeRecord:
     from contact_skills.runtime.trials import run_episode
 
     ep = store.get_episode(episode_id, with_arrays=False)
-    if ep.metadata.get("source", SIMULATED) != SIMULATED:
-        raise RegenerationError(f"episode {episode_id} ran on {ep.metadata['source']}, not in "
-                                "simulation: its stored record is the only one")
-    if ep.record_hash is None:  # stored before hashes were kept, hence at full rate
-        expected = record_hash(load_record(store, episode_id).arrays())
-        against = "the stored arrays"
-    else:
-        expected, against = ep.record_hash, "the stored hash"
+    expected, against = expected_hash(store, ep)
     r = run_episode(SimRig(), stored_spec(store, ep))
-    got = record_hash(r.record.arrays())
+    verify_rerun(episode_id, r.record, expected, against)
+    meta = {**_meta(ep, np.arange(len(r.record))), "full_rate": True, "verified": against}
+    return replace(r.record, meta=meta)
+
+
+def expected_hash(store: Store, ep: StoredEpisode) -> tuple[str, str]:
+    """The hash a re-run of the stored episode ``ep`` must match, and what it is: the stored
+    ``record_hash``, or for an episode stored before hashes were kept (hence at full rate) its
+    own arrays'. :class:`RegenerationError` for a real robot's episode, which cannot be re-run."""
+    source = ep.metadata.get("source", SIMULATED)
+    if source != SIMULATED:
+        raise RegenerationError(f"episode {ep.id} ran on {source}, not in simulation: its "
+                                "stored record is the only one")
+    if ep.record_hash is None:
+        return record_hash(load_record(store, ep.id).arrays()), "the stored arrays"
+    return ep.record_hash, "the stored hash"
+
+
+def verify_rerun(episode_id: int, record: EpisodeRecord, expected: str, against: str,
+                 consequence: str = "") -> None:
+    """:class:`RegenerationError` unless the re-run ``record`` hashes to ``expected``
+    (``against`` says what that is, ``consequence`` what the caller then does not do)."""
+    got = record_hash(record.arrays())
     if got != expected:
         raise RegenerationError(
             f"episode {episode_id} re-ran differently: its record hashes to {got[:12]}..., "
             f"{against} to {expected[:12]}... (the code, the DMP, the policy or the trial "
-            "settings changed since it was stored)")
-    meta = {**_meta(ep, np.arange(len(r.record))), "full_rate": True, "verified": against}
-    return replace(r.record, meta=meta)
+            f"settings changed since it was stored){consequence}")
 
 
 def stored_spec(store: Store, ep: StoredEpisode) -> EpisodeSpec:
