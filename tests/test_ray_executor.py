@@ -35,12 +35,13 @@ import pytest
 
 import contact_skills
 from contact_skills.core.demonstration import Demonstration
+from contact_skills.core.extras import MissingExtra
 from contact_skills.dmp import ContactDMP
 from contact_skills.experiments import Settings
 from contact_skills.runtime import EpisodeRecord, FixedStiffness, TrialResult, run_trials
 from contact_skills.runtime.engines import make_executor
 from contact_skills.runtime.executor import ProcessExecutor
-from contact_skills.runtime.ray_executor import MissingExtra, RayExecutor
+from contact_skills.runtime.ray_executor import RayExecutor
 from contact_skills.sim.mujoco_panda import SimulatedPanda
 from contact_skills.tasks import peg_in_hole as P
 from contact_skills.tasks.teacher import GuidingPlan, record_demonstration

@@ -10,9 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from contact_skills.core.extras import MissingExtra
 from contact_skills.experiments.settings import STRIP, Settings
 from contact_skills.rl.env import default_dmp
-from contact_skills.rl.train import MissingExtra, train
+from contact_skills.rl.train import train
 
 FAST_ENV = {"policy_period": 100}  # 132 steps per peg episode, as in test_rl_train
 

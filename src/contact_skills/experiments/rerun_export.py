@@ -32,7 +32,7 @@ A demonstration has ``world/tcp/measured``, ``world/path/measured``, ``force/F_e
 ``moment/M_ext`` (what the teacher's sensor read) and no reference, stiffness or outcome.
 
 ``rerun-sdk`` is the optional ``viz`` extra; without it :func:`import_rerun` raises
-:class:`~contact_skills.runtime.ray_executor.MissingExtra` naming it.
+:class:`~contact_skills.core.extras.MissingExtra` naming it.
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from contact_skills.runtime.ray_executor import MissingExtra
+from contact_skills.core.extras import MissingExtra
 from contact_skills.storage.persistence import atomic_write
 
 if TYPE_CHECKING:

@@ -93,8 +93,8 @@ def choose(results: Mapping[str, Any]) -> list[dict[str, Any]]:
 def unavailable() -> str | None:
     """Why no video can be rendered here (one line: the missing extra, or no headless OpenGL),
     or ``None``."""
+    from contact_skills.core.extras import MissingExtra
     from contact_skills.experiments import video
-    from contact_skills.runtime.ray_executor import MissingExtra
 
     try:
         video.import_imageio()

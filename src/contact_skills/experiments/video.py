@@ -34,7 +34,7 @@ Headless OpenGL: EGL (Debian's ``libegl1`` and ``libegl-mesa0``) or OSMesa (``li
 with ``MUJOCO_GL=osmesa``), :func:`gl_context`; without either, :class:`NoOpenGL` says which
 packages to install. The file is written through imageio's FFMPEG writer (imageio-ffmpeg ships
 the ffmpeg binary), the optional ``video`` extra; without it, a
-:class:`~contact_skills.runtime.ray_executor.MissingExtra` names it.
+:class:`~contact_skills.core.extras.MissingExtra` names it.
 """
 
 from __future__ import annotations
@@ -52,7 +52,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from contact_skills.runtime.ray_executor import MissingExtra
+from contact_skills.core.extras import MissingExtra
 
 if TYPE_CHECKING:
     from contact_skills.runtime.execution import EpisodeRecord, Execution

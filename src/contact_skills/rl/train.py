@@ -80,6 +80,7 @@ from typing import Any
 
 import numpy as np
 
+from contact_skills.core.extras import MissingExtra
 from contact_skills.core.interruption import InterruptedAtRest
 from contact_skills.dmp import ContactDMP
 from contact_skills.rl.env import DEFAULT_POLICY_PERIOD, ContactSkillEnv, resolve_dmp
@@ -87,7 +88,7 @@ from contact_skills.runtime.executor import process_tree_cpu_seconds
 from contact_skills.runtime.task import Task, get_task
 from contact_skills.storage.persistence import atomic_write, load_dmp, save_dmp, write_text
 
-__all__ = ["BETWEEN_EPISODES", "EnvFactory", "MissingExtra", "RunInfo", "SeedRun",
+__all__ = ["BETWEEN_EPISODES", "EnvFactory", "RunInfo", "SeedRun",
            "TrainingInterrupted", "require_tensorboard", "tensorboard_available", "train",
            "train_seeds"]
 
@@ -126,11 +127,6 @@ class TrainingInterrupted(InterruptedAtRest):
     def __init__(self, info: RunInfo) -> None:
         super().__init__(f"training run interrupted at step {info.steps}")
         self.info = info
-
-
-class MissingExtra(ImportError):
-    """An optional dependency of the asked-for feature is not installed; the message names the
-    extra that installs it."""
 
 
 def tensorboard_available() -> bool:

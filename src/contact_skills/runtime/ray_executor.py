@@ -35,7 +35,7 @@ policy checkpoint) must be where the job says: on a cluster of several machines,
 system.
 
 Ray is an optional extra: it is imported when an executor first runs, and its absence is an
-:class:`MissingExtra` error that says how to install it.
+:class:`~contact_skills.core.extras.MissingExtra` error that says how to install it.
 """
 
 from __future__ import annotations
@@ -46,18 +46,15 @@ import threading
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any, TypeVar
 
+from contact_skills.core.extras import MissingExtra
 from contact_skills.runtime.executor import Executor
 
-__all__ = ["MissingExtra", "RayExecutor", "import_ray"]
+__all__ = ["RayExecutor", "import_ray"]
 
 J = TypeVar("J")
 R = TypeVar("R")
 
 INSTALL_HINT = 'pip install -e ".[ray]"'
-
-
-class MissingExtra(ImportError):
-    """An optional dependency is not installed; the message names the extra that installs it."""
 
 
 def import_ray():
