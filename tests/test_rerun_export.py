@@ -6,13 +6,12 @@ from __future__ import annotations
 
 import json
 import sys
-from dataclasses import replace
 
 import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from recordings import recorded
+from recordings import stored_schedule_episode
 
 from contact_skills.cli.app import app
 from contact_skills.experiments.rerun_export import ENTITIES
@@ -29,28 +28,10 @@ def stored(tmp_path_factory):
     """A store with a short simulated peg-in-hole episode (compact) under a threshold schedule
     that asks every 7 cycles, the same episode as if it had run on a real robot (full rate),
     and its demonstration."""
-    from contact_skills.dmp import ContactDMP
-    from contact_skills.runtime import get_task, run_trials
-    from contact_skills.runtime.schedule import ThresholdSchedule
-    from contact_skills.storage.persistence import save
-
-    task, demo = get_task("peg-in-hole"), recorded("peg-in-hole")
-    keep = demo.t < SECONDS
-    demo = replace(demo, t=demo.t[keep], positions=demo.positions[keep],
-                   quaternions=demo.quaternions[keep], wrenches=demo.wrenches[keep])
-    dmp = ContactDMP.fit(demo, 30)
-    source = ThresholdSchedule(task.stiffness, (300.0,) * 3 + (13.0,) * 3, threshold=3.0,
-                               period=PERIOD)
-    db = tmp_path_factory.mktemp("rerun") / "cs.db"
-    with Store(db) as s:
-        demo_id = s.add_demonstration(demo)
-        dmp_id = s.add_dmp(dmp, demo_id)
-        (r,) = run_trials(task, dmp, source, [0], seed=0, dmp_id=dmp_id, condition="schedule")
-        simulated = save(s, r)
-        real = save(s, replace(r, spec=replace(r.spec, rig="fr3-lab-2")))
-        assert not s.get_episode(simulated, with_arrays=False).full_rate
-    return {"db": db, "episode": simulated, "real": real, "demo": demo_id, "result": r,
-            "demonstration": demo, "F_d": dmp.rollout(dt=1e-3).wrenches}
+    got = stored_schedule_episode(tmp_path_factory.mktemp("rerun") / "cs.db", SECONDS, PERIOD)
+    with Store(got["db"]) as s:
+        assert not s.get_episode(got["episode"], with_arrays=False).full_rate
+    return {**got, "F_d": got.pop("dmp").rollout(dt=1e-3).wrenches}
 
 
 def _run(*args, ok=True):

@@ -8,13 +8,12 @@ from __future__ import annotations
 
 import json
 import sys
-from dataclasses import replace
 
 import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from recordings import recorded
+from recordings import stored_schedule_episode
 
 from contact_skills.cli.app import app
 from contact_skills.experiments import video
@@ -39,25 +38,8 @@ def stored(tmp_path_factory):
     """A store with a short simulated peg-in-hole episode under a threshold schedule that asks
     every 7 cycles (so the video's frames, every 100 cycles, fall between its requests), and
     the same episode as if it had run on a real robot."""
-    from contact_skills.dmp import ContactDMP
-    from contact_skills.runtime import get_task, run_trials
-    from contact_skills.runtime.schedule import ThresholdSchedule
-    from contact_skills.storage.persistence import save
-
-    task, demo = get_task("peg-in-hole"), recorded("peg-in-hole")
-    keep = demo.t < SECONDS
-    demo = replace(demo, t=demo.t[keep], positions=demo.positions[keep],
-                   quaternions=demo.quaternions[keep], wrenches=demo.wrenches[keep])
-    dmp = ContactDMP.fit(demo, 30)
-    source = ThresholdSchedule(task.stiffness, (300.0,) * 3 + (13.0,) * 3, threshold=3.0,
-                               period=7)
-    db = tmp_path_factory.mktemp("video") / "cs.db"
-    with Store(db) as s:
-        dmp_id = s.add_dmp(dmp, s.add_demonstration(demo))
-        (r,) = run_trials(task, dmp, source, [0], seed=0, dmp_id=dmp_id, condition="schedule")
-        simulated = save(s, r)
-        real = save(s, replace(r, spec=replace(r.spec, rig="fr3-lab-2")))
-    return db, simulated, real, r
+    got = stored_schedule_episode(tmp_path_factory.mktemp("video") / "cs.db", SECONDS, 7)
+    return got["db"], got["episode"], got["real"], got["result"]
 
 
 def _run(*args, ok=True):
