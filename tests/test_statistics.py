@@ -25,14 +25,6 @@ def _wilson(k, n, z=Z95):
     return centre - half, centre + half
 
 
-def _newcombe(k1, n1, k2, n2):
-    """Newcombe (1998) method 10 from the two closed-form Wilson intervals."""
-    p1, p2 = k1 / n1, k2 / n2
-    (l1, u1), (l2, u2) = _wilson(k1, n1), _wilson(k2, n2)
-    d = p1 - p2
-    return (d - math.hypot(p1 - l1, u2 - p2), d + math.hypot(u1 - p1, p2 - l2))
-
-
 def test_wilson_9_of_10_is_the_closed_form():
     lo, hi = statistics.wilson(9, 10)
     assert (lo, hi) == pytest.approx(_wilson(9, 10), abs=1e-12)
@@ -54,31 +46,6 @@ def test_wilson_at_another_confidence():
     z = NormalDist().inv_cdf(0.95)
     assert statistics.wilson(7, 20, confidence=0.90) == pytest.approx(_wilson(7, 20, z),
                                                                         abs=1e-12)
-
-
-@pytest.mark.parametrize("k1, n1, k2, n2, want", [
-    (56, 70, 48, 80, (0.0524, 0.3339)),  # Newcombe (1998), Table II, example (a), method 10
-    (9, 10, 3, 10, (0.1705, 0.8090)),    # example (b)
-])
-def test_the_difference_interval_is_newcombe_s(k1, n1, k2, n2, want):
-    assert statistics.difference_interval(k1, n1, k2, n2) == pytest.approx(want, abs=5e-5)
-
-
-@pytest.mark.parametrize("k1, n1, k2, n2", [
-    (56, 70, 48, 80), (6, 7, 2, 7), (5, 56, 0, 29), (0, 10, 0, 20), (10, 10, 0, 20),
-    (85, 100, 96, 100), (97, 100, 100, 100), (3, 10, 300, 300)])
-def test_the_difference_interval_is_the_closed_form_of_two_wilson_intervals(k1, n1, k2, n2):
-    """At every count, and at the ends (k = 0, k = n), where a hybrid interval is apt to clip."""
-    assert statistics.difference_interval(k1, n1, k2, n2) == pytest.approx(
-        _newcombe(k1, n1, k2, n2), abs=1e-12)
-
-
-def test_the_difference_interval_is_antisymmetric_and_excludes_zero_when_it_should():
-    lo, hi = statistics.difference_interval(85, 100, 96, 100)
-    swapped = statistics.difference_interval(96, 100, 85, 100)
-    assert (lo, hi) == pytest.approx(tuple(-x for x in swapped)[::-1], abs=1e-12)
-    assert hi < 0 < statistics.difference_interval(96, 100, 90, 100)[1]
-    assert all(math.isnan(x) for x in statistics.difference_interval(1, 2, 0, 0))
 
 
 @pytest.mark.parametrize("a_only, b_only, want", [

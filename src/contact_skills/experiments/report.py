@@ -19,13 +19,15 @@ from contact_skills.experiments.comparisons import (
     METHOD,
     ablation,
     baseline_verdict,
+    compare,
+    family,
     method_table,
     pct,
     peg_sac_rows,
     row_interval,
     seed_cell,
 )
-from contact_skills.experiments.statistics import difference_interval
+from contact_skills.experiments.statistics import ALPHA, Paired, verdict
 
 __all__ = ["PAPER_PEG", "PAPER_STRIP", "errors_split", "knob_value", "summary_paragraph",
            "table_rows", "videos_section", "write_fidelity_report", "write_report"]
@@ -507,35 +509,44 @@ def _cell_failures(rows: Sequence[Mapping[str, Any]]) -> str:
     return "\n".join(lines) if len(lines) > 2 else "*None.*"
 
 
-def _difference(a: Mapping[str, Any], b: Mapping[str, Any]) -> str:
-    """``a``'s rate minus ``b``'s in points, with Newcombe's 95 % interval and a verdict that
-    names a difference only when the interval excludes zero."""
-    lo, hi = difference_interval(a["successes"], a["n"], b["successes"], b["n"])
-    d = a["success_rate"] - b["success_rate"]
-    verdict = "higher" if lo > 0 else "lower" if hi < 0 else "level (the interval holds zero)"
-    return f"{100 * d:+.0f} pts ({100 * lo:+.0f} to {100 * hi:+.0f}): {verdict}"
+def _claim_text(c: tuple[Paired, Any, Any] | None, p_adj: float | None) -> str:
+    """One claim's comparison: the difference trial by trial with its interval, the sign test
+    with its Holm-adjusted p, and the verdict (:func:`~.statistics.verdict`)."""
+    if c is None or p_adj is None:
+        return "not judged (the rows were stored without their trials' successes)"
+    pair = c[0]
+    d, lo, hi = (100 * v for v in (pair.difference, pair.low, pair.high))
+    return (f"{d:+.0f} pts ({lo:+.0f} to {hi:+.0f}); the first ahead on {pair.a_ahead} trials, "
+            f"the second on {pair.b_ahead}, of {pair.trials}: sign test p = {pair.p:.2g}, Holm "
+            f"{p_adj:.2g}: **{verdict(pair.low, pair.high, p_adj)}**")
 
 
 def _fidelity_claims(results: Mapping[str, Any]) -> str:
-    """The paper's claims that fixed-stiffness rows can test, each as a difference of rates."""
+    """The paper's claims that fixed-stiffness rows can test, each as one row against another
+    trial by trial (:func:`~.comparisons.compare`: the rows run the same trials, the same
+    variation on trial i), Holm-adjusted over all of them (:func:`~.comparisons.family`)."""
     strip = {(r["method"], r["offset_y"]): r for r in results["strip"]}
     peg = {r["n_basis"]: r for r in results["peg"]}
-    lines = []
+    claims = []  # (sentence, first row, second row)
     if peg:
-        few, many = peg[min(peg)], peg[max(peg)]
-        lines.append(f"- More basis functions, more errors: {max(peg):,} basis functions against "
-                     f"{min(peg):,}: {_difference(many, few)}.")
+        claims.append((f"More basis functions, more errors: {max(peg):,} basis functions "
+                       f"against {min(peg):,}", peg[max(peg)], peg[min(peg)]))
     for off in (0.0, 0.001):
         for a, b in (("middle", "low"), ("high", "middle")):
             if (a, off) in strip and (b, off) in strip:
-                lines.append(f"- Success rises with stiffness, {1e3 * off:g} mm: {a} against {b}: "
-                             f"{_difference(strip[(a, off)], strip[(b, off)])}.")
+                claims.append((f"Success rises with stiffness, {1e3 * off:g} mm: {a} against "
+                               f"{b}", strip[(a, off)], strip[(b, off)]))
     for m in ("low", "middle", "high"):
         if (m, 0.0) in strip and (m, 0.001) in strip:
-            lines.append(f"- The 1 mm offset lowers success, {m}: 1 mm against 0 mm: "
-                         f"{_difference(strip[(m, 0.001)], strip[(m, 0.0)])}.")
-    note = ("Newcombe's interval treats the two rows as independent; they run the same trials, "
-            "so it is conservative.")
+            claims.append((f"The 1 mm offset lowers success, {m}: 1 mm against 0 mm",
+                           strip[(m, 0.001)], strip[(m, 0.0)]))
+    pairs = [compare(a, b) for _, a, b in claims]
+    lines = [f"- {text}: {_claim_text(c, p)}."
+             for (text, *_), c, p in zip(claims, pairs, family(pairs), strict=True)]
+    note = (f"Each claim is the first row minus the second, trial by trial (each trial once; "
+            f"95 % bootstrap interval over the trials, exact sign test), Holm-adjusted over "
+            f"these {len(claims)} claims; a verdict other than level needs the interval to "
+            f"exclude zero and the adjusted p to be at most {ALPHA:g}.")
     return "\n".join([*lines, "", note])
 
 

@@ -1,9 +1,8 @@
 """The statistics the report reads its rows with, from well-kept libraries (scipy.stats,
 statsmodels) rather than written by hand.
 
-Rates of trials: the Wilson interval of a success rate, Newcombe's interval of the difference
-of two, and the exact sign test of the trials where one of two paired rows is ahead (trial ``i``
-is alike in every condition).
+Rates of trials: the Wilson interval of a success rate, and the exact sign test of the trials
+where one of two paired rows is ahead (trial ``i`` is alike in every condition).
 
 Learned methods, where the training seed is the unit (Agarwal et al. 2021, "Deep Reinforcement
 Learning at the Edge of the Statistical Precipice", NeurIPS, the paper of the rliable library):
@@ -36,7 +35,6 @@ __all__ = [
     "ALPHA",
     "BOOTSTRAP_RESAMPLES",
     "Paired",
-    "difference_interval",
     "holm",
     "iqm",
     "paired_by_trial",
@@ -67,23 +65,6 @@ def wilson(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
         return _NAN2
     ci = binomtest(k, n).proportion_ci(confidence_level=confidence, method="wilson")
     return float(ci.low), float(ci.high)
-
-
-def difference_interval(k1: int, n1: int, k2: int, n2: int,
-                        confidence: float = 0.95) -> tuple[float, float]:
-    """Interval (95 % by default) of the difference of two success rates, ``k1/n1 - k2/n2``:
-    Newcombe's hybrid score interval built from the two rates' Wilson intervals (Newcombe 1998,
-    *Statistics in Medicine* 17, 873-890, method 10), as
-    ``statsmodels.stats.proportion.confint_proportions_2indep(..., method="newcomb")``.
-    Unpaired, so conservative for rates on the same trials. ``(nan, nan)`` if a side has no
-    trials."""
-    from statsmodels.stats.proportion import confint_proportions_2indep
-
-    if n1 <= 0 or n2 <= 0:
-        return _NAN2
-    lo, hi = confint_proportions_2indep(k1, n1, k2, n2, method="newcomb", compare="diff",
-                                        alpha=1 - confidence)
-    return float(lo), float(hi)
 
 
 def sign_test(a_only: int, b_only: int) -> float:
