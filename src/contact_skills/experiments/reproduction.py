@@ -21,6 +21,8 @@ Stages (each returns a small JSON-ready dict)
 7. :func:`~contact_skills.experiments.sensitivity.stage_sensitivity` (issue 11): each declared
    knob (:data:`contact_skills.experiments.knobs.KNOBS`) swept around its chosen value.
 
+Then :func:`~contact_skills.experiments.failure_analysis.failure_analysis` reads the evaluated
+rows' stored episodes (where and why trials fail, the stiffness in contact), running nothing.
 After the figures, :func:`~contact_skills.experiments.trial_videos.render_trial_videos` renders
 each Table I cell's first success and first failure into ``videos/`` (skipped, with the reason in
 the report, where no video can be rendered).
@@ -54,6 +56,7 @@ from contact_skills.experiments.auto_basis import stage_auto_basis
 from contact_skills.experiments.background_trainings import BackgroundTraining
 from contact_skills.experiments.baseline_stage import stage_baselines
 from contact_skills.experiments.dmps import stage_dmps
+from contact_skills.experiments.failure_analysis import failure_analysis
 from contact_skills.experiments.figures import write_figures
 from contact_skills.experiments.fixed_stiffness import (
     stage_peg_sweep,
@@ -170,6 +173,9 @@ def reproduce(db: str | Path, out_dir: str | Path, quick: bool = False, workers:
                    "auto_basis": auto,
                    "strip_checks": checks, "sensitivity": sensitivity,
                    "knobs": [asdict(k) for k in KNOBS], "timings": timings, "cpu": cpu}
+        # from the stored episodes of the rows above alone: a resumed run makes it again
+        results["failure_analysis"] = timed("failure analysis",
+                                            lambda: failure_analysis(store, results))
         figures = timed("figures", lambda: write_figures(store, results, settings, out))
         # once Table I's rows exist: a success and a failure of each cell, never fatal
         results["videos"] = timed("videos of Table I's trials", lambda: render_trial_videos(
