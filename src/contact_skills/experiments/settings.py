@@ -13,8 +13,8 @@ from contact_skills.experiments.baselines import validation_seed
 from contact_skills.experiments.knobs import knob
 from contact_skills.runtime.background import Progress
 
-__all__ = ["BACKGROUND", "PAPER_SAC_VARIANT", "PEG", "SAC_VARIANTS", "STRIP", "TRIALS",
-           "Progress", "SacVariant", "Settings", "quiet"]
+__all__ = ["BACKGROUND", "PAPER_SAC_VARIANT", "PEG", "POLICY_RATE_VARIANTS", "SAC_VARIANTS",
+           "STRIP", "TRIALS", "Progress", "SacVariant", "Settings", "quiet"]
 
 PEG, STRIP = "peg-in-hole", "adhesive-strip"
 
@@ -56,6 +56,23 @@ SAC_VARIANTS = (
 (:func:`~contact_skills.rl.reward.scaled_to_termination`), the reference phase and the state's
 deviations from the reference appended to the observation, and the completion term ``kappa``
 (eq. 31) paid only when the task succeeded (:data:`~contact_skills.rl.reward.COMPLETIONS`)."""
+
+POLICY_RATE_VARIANTS = (
+    SacVariant("SAC at 5 Hz", (("policy_period", 200),)),
+    SacVariant("SAC at 20 Hz", (("policy_period", 50),)),
+    SacVariant("SAC at 50 Hz", (("policy_period", 20),)),
+)
+"""The policy-rate study's variants (``contact-skills study policy-rate``), one policy period
+each (control cycles of 1 ms per policy step) against the paper's SAC at
+:data:`~contact_skills.rl.env.DEFAULT_POLICY_PERIOD` (100 cycles, 10 Hz). The paper states no
+rate: 10 Hz is inferred from its "40k training steps takes about 2 hours, including reset time"
+(Sec. VI-C; the argument is in :mod:`contact_skills.rl.env`'s docstring), so the study asks
+whether that inference matters. 50 Hz is the rate that argument weighs against 10 Hz (40k steps
+would be 800 s of motion, about 55 strip episodes, leaving most of the 2 h to resets); 20 Hz lies
+between the two; 5 Hz is slower than the default, a 200 ms step longer than the admittance's
+fastest natural period (140 ms, rotation at ``K^o = 40``), so the policy can no longer act within
+one oscillation. Every rate trains for the same environment steps (the paper's budget is counted
+in steps), so a faster policy sees fewer episodes. Not part of any ``reproduce`` mode."""
 
 
 def quiet(label: str, done: int, total: int) -> None:
