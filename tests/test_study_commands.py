@@ -127,6 +127,7 @@ def test_the_sensitivity_study_writes_its_section_and_resumes(ablation, tmp_path
     assert {(r["label"], r["value"]) for r in results["sensitivity"]} == {
         ("100 basis", True), ("100 basis", False)}
     assert (out / results["figures"]["sensitivity"]).stat().st_size > 10_000
+    assert results["settings"]["peg_basis"] == [100]  # no fit the chosen method does not need
     before = _counts(db)
     _study(*args)
     assert _counts(db) == before

@@ -465,16 +465,23 @@ demonstration at each offset: at 0 and 1 mm on every demonstration (teacher seed
 # --- the sensitivity sweep --------------------------------------------------------------------
 
 
+def _basis_label(n_basis: int) -> str:
+    """A peg method's name in the sensitivity sweep: its basis count."""
+    return f"{n_basis:,} basis"
+
+
 def sensitivity_methods(settings: Settings) -> list[str]:
     """The methods the sensitivity sweep can run under ``settings`` (``sensitivity_methods``'
     names): the peg's basis counts at the paper's stiffness, the strip's three stiffnesses."""
-    return [f"{n:,} basis" for n in settings.peg_basis] + list(STRIP_METHODS)
+    return [_basis_label(n) for n in settings.peg_basis] + list(STRIP_METHODS)
 
 
 def sensitivity_settings(trials: int, demo_seed: int, knobs: Sequence[str] | None,
                          methods: Sequence[str] | None) -> Settings:
     """The :class:`Settings` of :func:`sensitivity` (``ValueError`` naming the accepted knobs or
-    methods if one is unknown or none is chosen)."""
+    methods if one is unknown or none is chosen). With ``methods`` the peg's DMPs are fitted
+    only for the basis counts they name (the first if none: the stage fits at least one), as
+    the 10,000 basis functions' fit alone takes seconds."""
     if trials < 1:
         raise ValueError(f"the sweep needs at least one trial a cell, got {trials}")
     if knobs is not None and not knobs:
@@ -486,7 +493,11 @@ def sensitivity_settings(trials: int, demo_seed: int, knobs: Sequence[str] | Non
     if methods is not None and (not methods or set(methods) - set(known)):
         raise ValueError(f"unknown sensitivity methods {sorted(set(methods) - set(known))}; "
                          f"the methods are: {', '.join(map(repr, known))}")
-    return replace(settings, sensitivity_methods=None if methods is None else tuple(methods))
+    if methods is None:
+        return settings
+    needed = tuple(n for n in settings.peg_basis if _basis_label(n) in methods)
+    return replace(settings, sensitivity_methods=tuple(methods),
+                   peg_basis=needed or settings.peg_basis[:1])
 
 
 def sensitivity(db: str | Path, out_dir: str | Path, *,
