@@ -99,7 +99,7 @@ def test_the_report_states_each_grid_and_tie_rule():
     results = {"settings": {"baseline_demos": None}, "offset_sweep": [], "baselines": {
         "adhesive-strip": {"n_basis": 500, "rows": [], "searches": {
             "constant": recorded, "schedule": older}}}}
-    text = report._baselines(results)
+    text = report.baselines_section(results)
     assert ("Grid: K^p {600} x K^o {5}; chosen by the most validation successes; of equals, "
             "the lowest K^p, then the lowest K^o.") in text
     grid = B.grid_text(B.SCHEDULE_GRIDS["adhesive-strip"])

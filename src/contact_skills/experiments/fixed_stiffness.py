@@ -33,9 +33,6 @@ def stage_peg_sweep(store: Store, dmps: dict[str, Any], settings: Settings, *, w
     return run_rows(store, rows, settings, workers=workers, progress=progress)
 
 
-STRIP_METHODS = ("low", "middle", "high")
-
-
 def strip_stiffness(method: str) -> tuple[float, ...]:
     from contact_skills.tasks import adhesive_strip as S
 

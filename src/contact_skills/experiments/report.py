@@ -27,9 +27,11 @@ from contact_skills.experiments.comparisons import (
     row_interval,
     seed_cell,
 )
+from contact_skills.experiments.failure_analysis import section as failure_section
 from contact_skills.experiments.statistics import ALPHA, Paired, verdict
 
-__all__ = ["PAPER_PEG", "PAPER_STRIP", "errors_split", "knob_value", "summary_paragraph",
+__all__ = ["PAPER_PEG", "PAPER_STRIP", "baselines_section", "cell_failures", "errors_split",
+           "figure", "knob_value", "sensitivity_section", "summary_paragraph", "sweep_section",
            "table_rows", "videos_section", "write_fidelity_report", "write_report"]
 
 PAPER_PEG = {100: 0.92, 1_000: 0.79, 10_000: 0.50}
@@ -215,12 +217,12 @@ def errors_split(row: Mapping[str, Any]) -> str:
     return f"{text} ({unknown} stored without task_done)" if unknown else text
 
 
-def _fig(results: Mapping[str, Any], name: str, caption: str) -> str:
+def figure(results: Mapping[str, Any], name: str, caption: str) -> str:
     path = results.get("figures", {}).get(name)
     return f"![{caption}]({path})\n\n*{caption}*" if path else f"*({caption}: not drawn)*"
 
 
-def _sweep(results: Mapping[str, Any]) -> str:
+def sweep_section(results: Mapping[str, Any]) -> str:
     rows = results["offset_sweep"]
     return method_table(rows, sorted({r["offset_y"] for r in rows}),
                          lambda r: pct(r["success_rate"]))
@@ -248,7 +250,7 @@ def _search_line(kind: str, search: Mapping[str, Any], task: str, which: str) ->
             + search_rules(search, task, which))
 
 
-def _baselines(results: Mapping[str, Any]) -> str:
+def baselines_section(results: Mapping[str, Any]) -> str:
     base = results.get("baselines") or {}
     if not base:
         return "*(not run: no validation trials)*"
@@ -459,7 +461,7 @@ def _claims(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[Any, bool]]:
     return out
 
 
-def _sensitivity(results: Mapping[str, Any]) -> str:
+def sensitivity_section(results: Mapping[str, Any]) -> str:
     rows = results.get("sensitivity") or []
     if not rows:
         return "*Not run (sensitivity_trials = 0).*"
@@ -495,7 +497,7 @@ def _sensitivity(results: Mapping[str, Any]) -> str:
     return "\n".join(text)
 
 
-def _cell_failures(rows: Sequence[Mapping[str, Any]]) -> str:
+def cell_failures(rows: Sequence[Mapping[str, Any]]) -> str:
     """The sensitivity cells that lost a trial: knob and value, method, rate, failures and the
     robot errors before / after the task was done."""
     header = ("| knob | value | method | trials | success | failures | robot errors before / "
@@ -584,19 +586,19 @@ the task was already done when the robot stopped (the peg inserted; the strip se
 
 ## Sensitivity of the task knobs
 
-{_sensitivity(results)}
+{sensitivity_section(results)}
 
-{_fig(results, "sensitivity", "Success per knob value and method (first demonstration)")}
+{figure(results, "sensitivity", "Success per knob value and method (first demonstration)")}
 
 Every cell with a failure, and its robot errors before and after the task was done:
 
-{_cell_failures(results["sensitivity"])}
+{cell_failures(results["sensitivity"])}
 
 ## The demonstration's force content (paper Fig. 5)
 
-{_fig(results, "peg_forces", "Force in x and z: demonstration and DMP force references")}
+{figure(results, "peg_forces", "Force in x and z: demonstration and DMP force references")}
 
-{_fig(results, "peg_force_spectra", SPECTRA_CAPTION)}
+{figure(results, "peg_force_spectra", SPECTRA_CAPTION)}
 
 ## Wall time per stage
 
@@ -641,6 +643,8 @@ interval over the seeds instead).
 
 {_failures(results)}
 
+{failure_section(results)}
+
 ### Videos
 
 {videos_section(results)}"""
@@ -682,21 +686,21 @@ def _paper_figures(results: Mapping[str, Any]) -> str:
 
 ### DMPs of the peg-in-hole demonstration (paper Figs. 4, 5)
 
-{_fig(results, "peg_paths", "TCP paths of the raw demonstration and its DMPs")}
+{figure(results, "peg_paths", "TCP paths of the raw demonstration and its DMPs")}
 
-{_fig(results, "peg_forces", "Force in x and z: demonstration and DMP force references")}
+{figure(results, "peg_forces", "Force in x and z: demonstration and DMP force references")}
 
-{_fig(results, "peg_force_spectra", SPECTRA_CAPTION)}
+{figure(results, "peg_force_spectra", SPECTRA_CAPTION)}
 
 ### SAC on the adhesive strip (paper Figs. 6, 7)
 
-{_fig(results, "learning_curve", LEARNING_CURVE_CAPTION)}
+{figure(results, "learning_curve", LEARNING_CURVE_CAPTION)}
 
-{_fig(results, "sac_kpy", "K^p_y over time, original and 1 mm offset")}
+{figure(results, "sac_kpy", "K^p_y over time, original and 1 mm offset")}
 
-{_fig(results, "sac_force_error", "F_ext - F_d in y, original and 1 mm offset")}
+{figure(results, "sac_force_error", "F_ext - F_d in y, original and 1 mm offset")}
 
-{_fig(results, "sac_kp_xyz", "K^p in x, y and z, original")}"""
+{figure(results, "sac_kp_xyz", "K^p in x, y and z, original")}"""
 
 
 def _beyond_paper(results: Mapping[str, Any]) -> str:
@@ -706,9 +710,9 @@ def _beyond_paper(results: Mapping[str, Any]) -> str:
 
 ### Offset sweep
 
-{_sweep(results)}
+{sweep_section(results)}
 
-{_fig(results, "offset_sweep", "Success against the base-frame offset, per method")}
+{figure(results, "offset_sweep", "Success against the base-frame offset, per method")}
 
 ### How learned methods are compared
 
@@ -716,7 +720,7 @@ def _beyond_paper(results: Mapping[str, Any]) -> str:
 
 ### SAC against strong baselines
 
-{_baselines(results)}
+{baselines_section(results)}
 
 ### Ablation: what each training option buys
 
@@ -724,9 +728,9 @@ def _beyond_paper(results: Mapping[str, Any]) -> str:
 
 ### Sensitivity to the declared modelling choices
 
-{_sensitivity(results)}
+{sensitivity_section(results)}
 
-{_fig(results, "sensitivity", "Success per method against each knob's value")}
+{figure(results, "sensitivity", "Success per method against each knob's value")}
 
 ### Impacts: the apparent mass at the TCP
 
@@ -736,13 +740,13 @@ def _beyond_paper(results: Mapping[str, Any]) -> str:
 
 {_auto(results)}
 
-{_fig(results, "auto_basis", "Reproduction error and pre-flight verdict against the basis count")}
+{figure(results, "auto_basis", "Reproduction error and pre-flight verdict against the basis count")}
 
 ### Pre-flight checks
 
 {_checks(results)}
 
-{_fig(results, "check", "Pre-flight check: commanded motion as a fraction of the FCI limits")}"""
+{figure(results, "check", "Pre-flight check: commanded motion as a fraction of the FCI limits")}"""
 
 
 def _closing(results: Mapping[str, Any]) -> str:

@@ -87,10 +87,6 @@ def run_row(store: Store, conds: list[Condition], seeds: list[int], settings: Se
                     progress=progress)[0]
 
 
-TABLE_OFFSETS = (0.0, 0.001)
-"""The offsets (m, base ``+y``) of Table I's strip rows: the original and the paper's 1 mm."""
-
-
 def demos_at(settings: Settings, offset_y: float, demos: int | None = None) -> int | None:
     """On how many of the first demonstrations a row at ``offset_y`` runs: every one (``None``)
     at :data:`TABLE_OFFSETS`, the first ``sweep_demos`` beyond them; at most ``demos``."""

@@ -399,7 +399,11 @@ def _write_sac_report(study: SacStudy, results: dict[str, Any], out: Path) -> Pa
     (every variant against the paper's SAC), the offset sweep, the baselines, the trainings."""
     from contact_skills.core.provenance import provenance_line
     from contact_skills.experiments.comparisons import METHOD, ablation
-    from contact_skills.experiments.report import _baselines, _fig, _sweep  # its own sections
+    from contact_skills.experiments.report import (  # its own sections
+        baselines_section,
+        figure,
+        sweep_section,
+    )
 
     s = results["settings"]
     sac = results["sac"]
@@ -411,7 +415,7 @@ def _write_sac_report(study: SacStudy, results: dict[str, Any], out: Path) -> Pa
         ("--validation-trials", s["validation_trials"]),
         ("--no-baselines", not s["baseline_tasks"])])
     names = ", ".join(m for m, *_ in _methods(sac)[1:])
-    curves = "\n\n".join(_fig(results, k, f"Learning curves, {k.split(': ', 1)[1]}")
+    curves = "\n\n".join(figure(results, k, f"Learning curves, {k.split(': ', 1)[1]}")
                          for k in results["figures"] if k.startswith("learning curves: "))
     text = f"""# {study.title}
 
@@ -439,13 +443,13 @@ demonstration at each offset: at 0 and 1 mm on every demonstration (teacher seed
 
 ## Success against the offset
 
-{_sweep(results)}
+{sweep_section(results)}
 
-{_fig(results, "offset_sweep", "Success against the base-frame offset, per method")}
+{figure(results, "offset_sweep", "Success against the base-frame offset, per method")}
 
 ## SAC against strong baselines
 
-{_baselines(results) if s["baseline_tasks"] else "*Not run (`--no-baselines`).*"}
+{baselines_section(results) if s["baseline_tasks"] else "*Not run (`--no-baselines`).*"}
 
 ## The trainings
 
@@ -529,13 +533,13 @@ def sensitivity(db: str | Path, out_dir: str | Path, *,
         _compile(timed)
         dmps = timed("demonstrations and DMPs", lambda: stage_dmps(store, settings, **kw))
         rows = timed("sensitivity", lambda: stage_sensitivity(store, dmps, settings, **kw))
-    figure = timed("figures", lambda: plots.plot_sensitivity(rows, out / "figures" /
-                                                             "sensitivity.png"))
+    fig_path = timed("figures", lambda: plots.plot_sensitivity(rows, out / "figures" /
+                                                               "sensitivity.png"))
     timings["total"] = time.perf_counter() - t_all
     swept = [asdict(k) for k in KNOBS if knobs is None or k.key in knobs]
     results = {"study": "sensitivity", "provenance": provenance(), "settings": asdict(settings),
                "workers": workers, "dmps": dmps, "sensitivity": rows, "knobs": swept,
-               "timings": timings, "figures": {"sensitivity": str(figure.relative_to(out))}}
+               "timings": timings, "figures": {"sensitivity": str(fig_path.relative_to(out))}}
     _write_results(out, results)
     return _write_sensitivity_report(results, out)
 
@@ -544,7 +548,7 @@ def _write_sensitivity_report(results: dict[str, Any], out: Path) -> Path:
     """``out/report.md`` of the sensitivity study: the report's sensitivity section and figure,
     and every cell with a failure."""
     from contact_skills.core.provenance import provenance_line
-    from contact_skills.experiments.report import _cell_failures, _fig, _sensitivity
+    from contact_skills.experiments.report import cell_failures, figure, sensitivity_section
 
     s = results["settings"]
     regenerate = _regenerate("sensitivity", [
@@ -561,15 +565,15 @@ Each declared knob below at each of its values, every other knob at its chosen v
 demonstration of teacher seed {s["demo_seeds"][0]} (test trials of seed {s["seed"]}, the same
 trials in every cell).
 
-{_sensitivity(results)}
+{sensitivity_section(results)}
 
-{_fig(results, "sensitivity", "Success per method against each knob's value")}
+{figure(results, "sensitivity", "Success per method against each knob's value")}
 
 ## Cells with a failure
 
 Every cell that lost a trial, and its robot errors before and after the task was done:
 
-{_cell_failures(results["sensitivity"])}
+{cell_failures(results["sensitivity"])}
 
 ## Wall time per stage
 
