@@ -35,7 +35,7 @@ from contact_skills.experiments.statistics import (
 )
 
 __all__ = ["METHOD", "ablation", "baseline_verdict", "compare", "family", "method_table",
-           "pct", "peg_sac_rows", "row_interval", "seed_cell", "seed_rates"]
+           "pct", "peg_sac_rows", "points", "row_interval", "seed_cell", "seed_rates"]
 
 METHOD = (
     "How a learned method is compared (every verdict below follows these rules). The training "
@@ -154,14 +154,21 @@ def _improvement(x: np.ndarray, y: np.ndarray) -> str:
     return f"P(improvement) {p:.2f} ({lo:.2f}-{hi:.2f})"
 
 
+def points(pair: Paired) -> str:
+    """A paired difference in points with its interval: ``"+12 pts (+3 to +21)"``."""
+    d, lo, hi = (100 * v for v in (pair.difference, pair.low, pair.high))
+    if not np.isfinite(lo):
+        return f"{d:+.0f} pts (no interval from fewer than two trials)"
+    return f"{d:+.0f} pts ({lo:+.0f} to {hi:+.0f})"
+
+
 def _pair_text(c: tuple[Paired, np.ndarray, np.ndarray], p_adj: float, mine: str,
                other: str) -> str:
     """One comparison: the difference and its interval, the sign test with its adjusted p,
     the verdict, the per-seed rates on these trials and P(improvement)."""
     pair, x, y = c
     seeds = ", ".join(pct(r) for r in x.mean(axis=1))
-    d, lo, hi = (100 * v for v in (pair.difference, pair.low, pair.high))
-    return (f"{d:+.0f} pts ({lo:+.0f} to {hi:+.0f}); {mine} ahead on {pair.a_ahead} trials, "
+    return (f"{points(pair)}; {mine} ahead on {pair.a_ahead} trials, "
             f"{other} on {pair.b_ahead}, of {pair.trials}: sign test p = {pair.p:.2g}, Holm "
             f"{p_adj:.2g}: "
             f"**{verdict(pair.low, pair.high, p_adj)}**; per seed {seeds} vs "

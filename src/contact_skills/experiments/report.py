@@ -24,6 +24,7 @@ from contact_skills.experiments.comparisons import (
     method_table,
     pct,
     peg_sac_rows,
+    points,
     row_interval,
     seed_cell,
 )
@@ -517,8 +518,7 @@ def _claim_text(c: tuple[Paired, Any, Any] | None, p_adj: float | None) -> str:
     if c is None or p_adj is None:
         return "not judged (the rows were stored without their trials' successes)"
     pair = c[0]
-    d, lo, hi = (100 * v for v in (pair.difference, pair.low, pair.high))
-    return (f"{d:+.0f} pts ({lo:+.0f} to {hi:+.0f}); the first ahead on {pair.a_ahead} trials, "
+    return (f"{points(pair)}; the first ahead on {pair.a_ahead} trials, "
             f"the second on {pair.b_ahead}, of {pair.trials}: sign test p = {pair.p:.2g}, Holm "
             f"{p_adj:.2g}: **{verdict(pair.low, pair.high, p_adj)}**")
 
