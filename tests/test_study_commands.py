@@ -83,6 +83,9 @@ def test_the_ablation_writes_its_report_and_a_second_run_stores_nothing(ablation
     sweep = {r["method"]: r for r in results["offset_sweep"]}
     assert set(sweep) == {"low", "middle", "high", "SAC", "SAC rewarded for task success"}
     assert all(r["n"] == 1 and r["offset_y"] == 0.0 for r in sweep.values())
+    analysed = {r["method"] for r in results["failure_analysis"]["conditions"]}
+    assert {"SAC", "SAC rewarded for task success"} <= analysed
+    assert "### Stiffness in contact" in text and "training seed 1" in text
     for name in ("offset_sweep", "learning curves: SAC"):
         assert (out / results["figures"][name]).stat().st_size > 10_000
     before = _counts(db)

@@ -45,6 +45,7 @@ from contact_skills.core.provenance import provenance
 from contact_skills.experiments.background_trainings import BackgroundTraining
 from contact_skills.experiments.baseline_stage import stage_baselines
 from contact_skills.experiments.dmps import stage_dmps
+from contact_skills.experiments.failure_analysis import failure_analysis
 from contact_skills.experiments.figures import peg_force_figures
 from contact_skills.experiments.fixed_stiffness import (
     STRIP_METHODS,
@@ -332,6 +333,8 @@ def _run_sac_stages(db: str | Path, out: Path, settings: Settings, workers: int,
                       lambda: stage_offset_sweep(store, dmps, sac, settings, **kw))
         results = {"provenance": provenance(), "settings": asdict(settings), "dmps": dmps,
                    "sac": sac, "offset_sweep": sweep, "baselines": base, "timings": timings}
+        results["failure_analysis"] = timed("failure analysis",
+                                            lambda: failure_analysis(store, results))
         results["figures"] = timed("figures", lambda: _sac_figures(store, results, out))
     timings["total"] = time.perf_counter() - t_all
     return results
@@ -399,6 +402,7 @@ def _write_sac_report(study: SacStudy, results: dict[str, Any], out: Path) -> Pa
     (every variant against the paper's SAC), the offset sweep, the baselines, the trainings."""
     from contact_skills.core.provenance import provenance_line
     from contact_skills.experiments.comparisons import METHOD, ablation
+    from contact_skills.experiments.failure_analysis import section as failure_section
     from contact_skills.experiments.report import (  # its own sections
         baselines_section,
         figure,
@@ -450,6 +454,10 @@ demonstration at each offset: at 0 and 1 mm on every demonstration (teacher seed
 ## SAC against strong baselines
 
 {baselines_section(results) if s["baseline_tasks"] else "*Not run (`--no-baselines`).*"}
+
+## Where and why the policies fail, and their stiffness in contact
+
+{failure_section(results)}
 
 ## The trainings
 
