@@ -105,23 +105,41 @@ def _timer(progress: Progress, timings: dict[str, float]) -> Timed:
     return timed
 
 
+@dataclass
+class _Session:
+    """A study's run (:func:`_session`): its output folder, store, the keyword arguments every
+    stage takes (``workers``: the executor, ``progress``), its stage runner and their
+    timings."""
+
+    out: Path
+    store: Store
+    kw: dict[str, Any]
+    timed: Timed
+    timings: dict[str, float]
+
+
 @contextlib.contextmanager
-def _opened(db: str | Path, workers: int, executor: Executor | None
-            ) -> Iterator[tuple[Store, Executor]]:
-    """The study's store and the executor its trials run on: ``executor`` (the caller's, who
-    closes it), else ``workers`` processes opened and closed here, once for the whole study (its
-    workers start once, not per condition)."""
-    engine = executor or make_executor(workers)
-    with Store(db) as store, engine if executor is None else contextlib.nullcontext():
-        yield store, engine
-
-
-def _compile(timed: Timed) -> None:
-    """numba's kernels compiled in this process before any worker forks (they inherit them)."""
+def _session(db: str | Path, out_dir: str | Path, workers: int, executor: Executor | None,
+             progress: Progress | None) -> Iterator[_Session]:
+    """Open a study's run: ``out_dir`` made, the store opened, the executor its trials run on
+    (``executor``, the caller's, who closes it; else ``workers`` processes opened and closed
+    here, once for the whole study, so its workers start once, not per condition), and numba's
+    kernels compiled in this process before any worker forks (they inherit them). The timings
+    get the study's ``total`` on leaving."""
     from contact_skills.runtime import get_task
     from contact_skills.runtime.trials import compile_kernels
 
-    timed("compiling the kernels", lambda: compile_kernels([get_task(PEG), get_task(STRIP)]))
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    progress = progress or quiet
+    timings: dict[str, float] = {}
+    timed = _timer(progress, timings)
+    t_all = time.perf_counter()
+    engine = executor or make_executor(workers)
+    with Store(db) as store, engine if executor is None else contextlib.nullcontext():
+        timed("compiling the kernels", lambda: compile_kernels([get_task(PEG), get_task(STRIP)]))
+        yield _Session(out, store, {"workers": engine, "progress": progress}, timed, timings)
+    timings["total"] = time.perf_counter() - t_all
 
 
 def _write_results(out: Path, results: dict[str, Any]) -> None:
@@ -146,15 +164,8 @@ def task_fidelity(db: str | Path, out_dir: str | Path, *, trials: int = 20,
     settings = Settings(trials=trials, demo_seeds=tuple(demo_seeds), sac_variants=(),
                         sac_peg=False, sensitivity_trials=trials,
                         sensitivity_knobs=tuple(knobs))
-    progress = progress or quiet
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    timings: dict[str, float] = {}
-    timed = _timer(progress, timings)
-    t_all = time.perf_counter()
-    with _opened(db, workers, executor) as (store, engine):
-        kw = {"workers": engine, "progress": progress}
-        _compile(timed)
+    with _session(db, out_dir, workers, executor, progress) as run:
+        store, kw, timed, out = run.store, run.kw, run.timed, run.out
         dmps = timed("demonstrations and DMPs", lambda: stage_dmps(store, settings, **kw))
         peg = timed("peg basis sweep", lambda: stage_peg_sweep(store, dmps, settings, **kw))
         strip = timed("strip fixed stiffness",
@@ -164,9 +175,8 @@ def task_fidelity(db: str | Path, out_dir: str | Path, *, trials: int = 20,
                    "settings": asdict(settings), "workers": workers,
                    "dmps": dmps, "peg": peg, "strip": strip, "sensitivity": sensitivity,
                    "knobs": [asdict(k) for k in KNOBS if k.key in knobs],
-                   "timings": timings}
+                   "timings": run.timings}
         results["figures"] = timed("figures", lambda: _fidelity_figures(store, results, out))
-    timings["total"] = time.perf_counter() - t_all
     _write_results(out, results)
     return report.write_fidelity_report(results, out)
 
@@ -297,8 +307,7 @@ def sac_study(study: SacStudy, db: str | Path, out_dir: str | Path, *,
                         concurrent_trainings=concurrent_trainings)
     settings.check_sac_seeds()
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    results = _run_sac_stages(db, out, settings, workers, executor, progress or quiet)
+    results = _run_sac_stages(db, out, settings, workers, executor, progress)
     results.update(study=study.name, workers=workers,
                    variant_indices=[study.candidates.index(v) for v in chosen])
     _write_results(out, results)
@@ -306,19 +315,15 @@ def sac_study(study: SacStudy, db: str | Path, out_dir: str | Path, *,
 
 
 def _run_sac_stages(db: str | Path, out: Path, settings: Settings, workers: int,
-                    executor: Executor | None, progress: Progress) -> dict[str, Any]:
+                    executor: Executor | None, progress: Progress | None) -> dict[str, Any]:
     """The stages of :func:`sac_study`, in ``reproduce``'s order (the trainings in the
     background from the DMPs on, beside the stages that need no policy), and their results (with
     the figures, the provenance and the timings)."""
-    timings: dict[str, float] = {}
-    timed = _timer(progress, timings)
-    t_all = time.perf_counter()
-    with _opened(db, workers, executor) as (store, engine):
-        kw = {"workers": engine, "progress": progress}
-        _compile(timed)
+    with _session(db, out, workers, executor, progress) as run:
+        store, kw, timed, timings = run.store, run.kw, run.timed, run.timings
         dmps = timed("demonstrations and DMPs", lambda: stage_dmps(store, settings, **kw))
-        with BackgroundTraining(db, dmps, settings, out / "runs", progress,
-                                executor=engine) as training:
+        with BackgroundTraining(db, dmps, settings, out / "runs", kw["progress"],
+                                executor=kw["workers"]) as training:
             # beside the trainings, what needs no policy: the sweep's fixed rows (it reuses them)
             timed("the paper's stiffnesses at the offsets", lambda: run_rows(store, [
                 row for off in settings.sweep_offsets
@@ -336,7 +341,6 @@ def _run_sac_stages(db: str | Path, out: Path, settings: Settings, workers: int,
         results["failure_analysis"] = timed("failure analysis",
                                             lambda: failure_analysis(store, results))
         results["figures"] = timed("figures", lambda: _sac_figures(store, results, out))
-    timings["total"] = time.perf_counter() - t_all
     return results
 
 
@@ -530,24 +534,17 @@ def sensitivity(db: str | Path, out_dir: str | Path, *,
     from contact_skills.experiments import plots
 
     settings = sensitivity_settings(trials, demo_seed, knobs, methods)
-    progress = progress or quiet
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    timings: dict[str, float] = {}
-    timed = _timer(progress, timings)
-    t_all = time.perf_counter()
-    with _opened(db, workers, executor) as (store, engine):
-        kw = {"workers": engine, "progress": progress}
-        _compile(timed)
+    with _session(db, out_dir, workers, executor, progress) as run:
+        store, kw, timed, out = run.store, run.kw, run.timed, run.out
         dmps = timed("demonstrations and DMPs", lambda: stage_dmps(store, settings, **kw))
         rows = timed("sensitivity", lambda: stage_sensitivity(store, dmps, settings, **kw))
-    fig_path = timed("figures", lambda: plots.plot_sensitivity(rows, out / "figures" /
-                                                               "sensitivity.png"))
-    timings["total"] = time.perf_counter() - t_all
+        fig_path = timed("figures", lambda: plots.plot_sensitivity(rows, out / "figures" /
+                                                                   "sensitivity.png"))
     swept = [asdict(k) for k in KNOBS if knobs is None or k.key in knobs]
     results = {"study": "sensitivity", "provenance": provenance(), "settings": asdict(settings),
                "workers": workers, "dmps": dmps, "sensitivity": rows, "knobs": swept,
-               "timings": timings, "figures": {"sensitivity": str(fig_path.relative_to(out))}}
+               "timings": run.timings,
+               "figures": {"sensitivity": str(fig_path.relative_to(out))}}
     _write_results(out, results)
     return _write_sensitivity_report(results, out)
 
