@@ -623,3 +623,29 @@ def test_reproduce_s_concurrent_trainings_reach_the_run_and_must_be_positive(db,
     fail("reproduce", "--concurrent-trainings", "0", "--db", db,
          words=("--concurrent-trainings", "greater than or equal to 1"))
     assert not db.exists()
+
+
+@pytest.mark.parametrize("overrides", [
+    {"paper": True, "sac_seeds": (1, 11, 21), "concurrent_trainings": 2},
+    {"quick": True}, {}, {"quick": True, "sac_peg": True}, {"sac_peg": False, "sac_seeds": (1,)}])
+def test_the_report_s_regenerate_command_gives_the_run_s_settings_back(db, tmp_path, monkeypatch,
+                                                                       overrides):
+    """The command a report names (``reproduce_command``), run through the CLI, builds the same
+    settings as the run it names, but for where and how fast it runs; settings no command line
+    gives have no command."""
+    from dataclasses import asdict, replace
+
+    import contact_skills.experiments as experiments
+    from contact_skills.experiments.settings import Settings, reproduce_command
+
+    mode = {k: overrides.pop(k) for k in ("quick", "paper") if k in overrides}
+    settings = Settings.of_mode(**mode, **overrides)
+    command = reproduce_command(asdict(settings))
+    assert command is not None and "--concurrent-trainings" not in command
+    seen = {}
+    monkeypatch.setattr(experiments, "reproduce",
+                        lambda db_path, out, *, settings, **kw: seen.setdefault("s", settings)
+                        and out / "report.md")
+    run(*command.split()[1:], "--out", tmp_path / "o", "--db", db)
+    assert seen["s"] == replace(settings, concurrent_trainings=1)
+    assert reproduce_command(asdict(replace(settings, trials=3))) is None

@@ -64,8 +64,14 @@ def test_report_from_synthetic_results(tmp_path):
     text = report.write_report({**res, "provenance": prov}, tmp_path).read_text()
     assert text.startswith("# Reproduction of Table I (smoke run: quick mode")
     assert "**smoke run** (quick mode)" in text and "Trials per condition: 10" in text
-    # the report's top says what the numbers were measured with
-    assert text.splitlines()[2] == provenance_line(prov)
+    # the report's top names the command that regenerates it (none: trials=10 is no mode's),
+    # then what the numbers were measured with
+    assert text.splitlines()[2].startswith("Regenerate: no command line gives these settings")
+    assert text.splitlines()[4] == provenance_line(prov)
+    paper_run = {**res, "settings": {**Settings.paper_mode().__dict__, "sac_seeds": (1, 11, 21)}}
+    assert report.write_report(paper_run, tmp_path).read_text().splitlines()[2] == (
+        "Regenerate: `contact-skills reproduce --paper --sac-seeds 1,11,21` (on a fresh store, "
+        "or on this run's, which it reuses)")
     assert f"mujoco {prov['mujoco']}" in text and f"numpy {prov['numpy']}" in text
     assert "Measured with: not recorded" in report.write_report(res, tmp_path).read_text()
     for paper in ("92 %", "79 %", "50 %", "72 %", "96 %", "97 %", "61 %", "73 %", "93 %"):

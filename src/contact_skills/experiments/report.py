@@ -29,6 +29,7 @@ from contact_skills.experiments.comparisons import (
     seed_cell,
 )
 from contact_skills.experiments.failure_analysis import section as failure_section
+from contact_skills.experiments.settings import reproduce_command
 from contact_skills.experiments.statistics import ALPHA, Paired, verdict
 
 __all__ = ["PAPER_PEG", "PAPER_STRIP", "baselines_section", "cell_failures", "errors_split",
@@ -626,7 +627,14 @@ def _opening(results: Mapping[str, Any]) -> str:
     quick = results["settings"]["quick"]
     title = "# Reproduction of Table I" + (" (smoke run: quick mode, smaller counts)"
                                            if quick else "")
+    command = reproduce_command(results["settings"])
+    regenerate = (f"Regenerate: `{command}` (on a fresh store, or on this run's, which it "
+                  "reuses)" if command else
+                  "Regenerate: no command line gives these settings (a run from Python with "
+                  "other overrides; `results.json` holds them)")
     return f"""{title}
+
+{regenerate}
 
 {provenance_line(results.get("provenance"))}
 

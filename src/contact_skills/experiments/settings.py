@@ -5,7 +5,9 @@ the label prefixes a display groups its bars by (:data:`TRIALS`, :data:`BACKGROU
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+import json
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 from contact_skills.control.filters import DEFAULT_WRENCH_CUTOFF
@@ -14,7 +16,7 @@ from contact_skills.experiments.knobs import knob
 from contact_skills.runtime.background import Progress
 
 __all__ = ["BACKGROUND", "PAPER_SAC_VARIANT", "PEG", "POLICY_RATE_VARIANTS", "SAC_VARIANTS",
-           "STRIP", "TRIALS", "Progress", "SacVariant", "Settings", "quiet"]
+           "STRIP", "TRIALS", "Progress", "SacVariant", "Settings", "quiet", "reproduce_command"]
 
 PEG, STRIP = "peg-in-hole", "adhesive-strip"
 
@@ -240,3 +242,31 @@ class Settings:
         checkpoint is chosen from), fewer for short runs so that an interrupted one loses at most
         a quarter."""
         return max(250, min(5_000, self.sac_steps // 4))
+
+
+def reproduce_command(settings: Mapping[str, Any]) -> str | None:
+    """The ``contact-skills reproduce`` command line that runs ``settings`` (a
+    :class:`Settings` as :func:`dataclasses.asdict` gives it, or as ``results.json`` holds it):
+    the mode and the options that change what runs (``--sac-seeds``, ``--sac-peg``); the ones
+    that change only where and how fast it runs (``--workers``, ``--concurrent-trainings``,
+    ``--executor``) are left out, since the results do not depend on them. ``None`` if no
+    command line gives these settings (a run from Python with other overrides)."""
+    quick, paper = bool(settings.get("quick")), bool(settings.get("paper"))
+    mode = Settings.of_mode(quick, paper)
+    words = ["contact-skills", "reproduce", *(["--quick"] if quick else []),
+             *(["--paper"] if paper else [])]
+    overrides: dict[str, Any] = {}
+    seeds = tuple(settings.get("sac_seeds", mode.sac_seeds))
+    if seeds != mode.sac_seeds:
+        overrides["sac_seeds"] = seeds
+        words += ["--sac-seeds", ",".join(map(str, seeds))]
+    if bool(settings.get("sac_peg", mode.sac_peg)) != mode.sac_peg:
+        overrides["sac_peg"] = not mode.sac_peg
+        words.append("--sac-peg" if not mode.sac_peg else "--no-sac-peg")
+
+    def plain(x: Mapping[str, Any]) -> Any:  # tuples and lists alike, as JSON has them
+        return json.loads(json.dumps({k: v for k, v in x.items()
+                                      if k != "concurrent_trainings"}))
+
+    expected = asdict(replace(mode, **overrides))
+    return " ".join(words) if plain(expected) == plain(settings) else None
