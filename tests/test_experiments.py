@@ -10,6 +10,7 @@ import pytest
 from contact_skills.core.provenance import provenance, provenance_line
 from contact_skills.experiments import report
 from contact_skills.experiments.background_trainings import BackgroundTraining
+from contact_skills.experiments.comparisons import NOT_JUDGED
 from contact_skills.experiments.conditions import _failure, condition_name
 from contact_skills.experiments.settings import SAC_VARIANTS, Settings
 from contact_skills.experiments.trainings import sac_trainings
@@ -289,8 +290,7 @@ def test_report_judges_sac_against_the_searched_baselines(tmp_path):
     assert "### SAC against strong baselines" in text
     assert f"**{const}**, 4/4 validation trials (seed 2; 3 candidates" in text
     # SAC 10/10 against the schedule's 9/10 at 0 mm, 9/10 against the constant's 9/10 at 1 mm
-    assert (f"- 0 mm, SAC minus {sched}: 100 % vs 90 %; not judged (the rows were stored "
-            "without their trials' successes)") in text
+    assert f"- 0 mm, SAC minus {sched}: 100 % vs 90 %; {NOT_JUDGED}" in text
     assert f"- 1 mm, SAC minus {const}: 90 % vs 90 %; not judged" in text
     assert ("of 2 offsets: ahead at 0, behind at 0, level at 0, not judged at 2**") in text
     assert "**peg-in-hole: no learned adaptation was run on this task**" in text
@@ -348,9 +348,9 @@ def test_report_puts_peg_sac_beside_its_baselines_and_tabulates_the_ablation(tmp
     assert f"- 2 mm, SAC minus {const}: 60 % vs 40 %; not judged" in text
     assert "### Ablation: what each training option buys" in text
     # strip: 8/10 vs SAC 10/10 at 0 mm, 10/10 vs 9/10 at 1 mm; peg: 9/10 vs 6/10 at 2 mm
-    assert (f"| {ranged} | 80 % vs 100 %; not judged (no per-trial successes stored) | 100 % vs "
-            "90 %; not judged (no per-trial successes stored) |") in text
-    assert f"| {ranged} | - | 90 % vs 60 %; not judged (no per-trial successes stored) |" in text
+    assert (f"| {ranged} | 80 % vs 100 %; {NOT_JUDGED} | 100 % vs 90 %; {NOT_JUDGED} |"
+            in text)
+    assert f"| {ranged} | - | 90 % vs 60 %; {NOT_JUDGED} |" in text
 
 
 def test_summary_reports_disagreement():

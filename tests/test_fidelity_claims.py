@@ -66,3 +66,11 @@ def test_missing_rows_give_no_claim_for_them(drop):
     text = _fidelity_claims(results)
     assert ("More basis" in text) is (drop != "peg")
     assert ("Success rises" in text) is (drop != "strip")
+
+
+def test_a_difference_of_one_trial_says_it_has_no_interval():
+    from contact_skills.experiments.comparisons import compare, points
+
+    one = _row([True]), _row([False])
+    assert points(compare(*one)[0]) == "+100 pts (no interval from fewer than two trials)"
+    assert points(compare(_row([True, True]), _row([False, True]))[0]).startswith("+50 pts (+")

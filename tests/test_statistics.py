@@ -1,5 +1,5 @@
 """The report's statistics against worked examples: closed forms computed here, apart from the
-libraries the functions call, and published values (Newcombe 1998; Holm 1979's procedure by
+libraries the functions call, and published values (Wilson 1927; Holm 1979's procedure by
 hand; rliable's IQM and probability of improvement on inputs whose answer is known)."""
 
 from __future__ import annotations

@@ -22,7 +22,6 @@ from contact_skills.experiments.settings import (
 from contact_skills.experiments.studies import (
     ABLATION,
     POLICY_RATE,
-    STUDIES,
     sac_study,
     select_variants,
     sensitivity,
@@ -77,6 +76,7 @@ def test_the_ablation_writes_its_report_and_a_second_run_stores_nothing(ablation
     text = (out / "report.md").read_text()
     assert text.startswith("# SAC ablation") and "Measured with: commit" in text
     assert "Regenerate: `contact-skills study ablation --trials 1 --sac-steps 50" in text
+    assert "--validation-trials 0" in text.splitlines()[2]  # a zero is an option's value too
     assert "#### adhesive-strip" in text and "SAC rewarded for task success" in text
     results = _results(out)
     assert results["variant_indices"] == [3]
@@ -147,6 +147,9 @@ def test_the_sensitivity_study_writes_its_section_and_resumes(ablation, tmp_path
     (("ablation", "--offsets", "0,one"), ("'--offsets'", "offsets in mm")),
     (("sensitivity", "--knobs", "nope"), ("unknown knob 'nope'", "tremor")),
     (("sensitivity", "--methods", "5 basis"), ("'100 basis'", "'high'")),
+    (("ablation", "--variants", "-1"), ("unknown ablation variant '-1'", "0 = ")),
+    (("sensitivity", "--knobs", "clamp_gap", "--methods", "100 basis"),
+     ("no chosen knob applies to the methods 100 basis", "clamp_gap to adhesive-strip")),
 ])
 def test_bad_input_fails_before_any_work_naming_what_is_accepted(tmp_path, args, words):
     err = _fails(*args, "--out", str(tmp_path / "out"))
@@ -184,7 +187,6 @@ def test_the_rate_variants_change_the_policy_period_alone():
         assert v.method == f"SAC at {1000 // period} Hz"
         assert sac_env(Settings(), v)["policy_period"] == period
     assert not {v.method for v in POLICY_RATE_VARIANTS} & {v.method for v in SAC_VARIANTS}
-    assert {"ablation", "policy-rate", "sensitivity", "task-fidelity"} <= set(STUDIES)
 
 
 def test_the_commands_defaults_are_full_mode_s():
@@ -202,3 +204,12 @@ def test_the_commands_defaults_are_full_mode_s():
     defaults = {p.name: p.default for p in group.commands["sensitivity"].params}
     assert (defaults["trials"], defaults["demo"]) == (full.sensitivity_trials,
                                                       full.demo_seeds[0])
+
+
+def test_offsets_in_mm_are_the_stages_own_floats_and_minus_zero_is_zero():
+    import math
+
+    from contact_skills.cli.study import _offsets_mm
+
+    values = _offsets_mm("-0,0.5,1")
+    assert values == (0.0, 0.0005, 0.001) and math.copysign(1.0, values[0]) == 1.0

@@ -87,7 +87,7 @@ def _offsets_mm(text: str) -> tuple[float, ...]:
     from decimal import Decimal, InvalidOperation
 
     try:
-        values = [float(Decimal(v.strip()) / 1000) for v in text.split(",")]
+        values = [float(Decimal(v.strip()) / 1000) + 0.0 for v in text.split(",")]  # -0 is 0
     except InvalidOperation:
         values = []
     if not values or len(set(values)) != len(values) or not all(map(math.isfinite, values)):

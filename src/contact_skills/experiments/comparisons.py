@@ -34,8 +34,9 @@ from contact_skills.experiments.statistics import (
     wilson,
 )
 
-__all__ = ["METHOD", "ablation", "baseline_verdict", "compare", "family", "method_table",
-           "pct", "peg_sac_rows", "points", "row_interval", "seed_cell", "seed_rates"]
+__all__ = ["METHOD", "NOT_JUDGED", "ablation", "baseline_verdict", "compare", "family",
+           "method_table", "pct", "peg_sac_rows", "points", "row_interval", "seed_cell",
+           "seed_rates"]
 
 METHOD = (
     "How a learned method is compared (every verdict below follows these rules). The training "
@@ -57,6 +58,10 @@ METHOD = (
     "these trials; how far they carry to another training seed is what the per-seed rates and "
     "P(improvement) say.")
 """The method sentence of the comparisons, printed once before them."""
+
+NOT_JUDGED = ("not judged (no trials in common: the rows share no demonstration, or were stored "
+              "without their trials' successes)")
+"""What a comparison says when :func:`compare` finds no trial both rows ran."""
 
 
 def pct(x: float | None) -> str:
@@ -196,7 +201,7 @@ def baseline_verdict(task: str, cell: Mapping[tuple[str, float], Mapping[str, An
         if c is None or p_adj is None:
             sac = cell[("SAC", o)]
             lines.append(head + f"{pct(sac['success_rate'])} vs {pct(best['success_rate'])}; "
-                         "not judged (the rows were stored without their trials' successes)")
+                         + NOT_JUDGED)
             continue
         words.append(verdict(c[0].low, c[0].high, p_adj))
         lines.append(head + _pair_text(c, p_adj, "SAC", "the baseline"))
@@ -234,7 +239,7 @@ def ablation(results: Mapping[str, Any]) -> str:
             rates = f"{pct(r['success_rate'])} vs {pct(base['success_rate'])}"
             c, p_adj = found[key]
             if c is None or p_adj is None:
-                return f"{rates}; not judged (no per-trial successes stored)"
+                return f"{rates}; {NOT_JUDGED}"
             return rates + ": " + _pair_text(c, p_adj, "the variant", "SAC")
 
         parts.append(f"#### {task}\n\nEach variant changes one thing from the paper's training "

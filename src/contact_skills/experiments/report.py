@@ -17,6 +17,7 @@ from typing import Any
 from contact_skills.core.provenance import provenance_line
 from contact_skills.experiments.comparisons import (
     METHOD,
+    NOT_JUDGED,
     ablation,
     baseline_verdict,
     compare,
@@ -517,7 +518,7 @@ def _claim_text(c: tuple[Paired, Any, Any] | None, p_adj: float | None) -> str:
     """One claim's comparison: the difference trial by trial with its interval, the sign test
     with its Holm-adjusted p, and the verdict (:func:`~.statistics.verdict`)."""
     if c is None or p_adj is None:
-        return "not judged (the rows were stored without their trials' successes)"
+        return NOT_JUDGED
     pair = c[0]
     return (f"{points(pair)}; the first ahead on {pair.a_ahead} trials, "
             f"the second on {pair.b_ahead}, of {pair.trials}: sign test p = {pair.p:.2g}, Holm "

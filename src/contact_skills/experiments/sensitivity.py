@@ -13,7 +13,29 @@ from contact_skills.experiments.knobs import KNOBS, fit_options, teacher_overrid
 from contact_skills.experiments.settings import PEG, STRIP, Progress, Settings, quiet
 from contact_skills.storage.store import Store
 
-__all__ = ["stage_sensitivity"]
+__all__ = ["basis_count", "basis_label", "cells", "stage_sensitivity"]
+
+
+def basis_label(n_basis: int) -> str:
+    """The sweep's name of a peg method: its basis count, ``"1,000 basis"``."""
+    return f"{n_basis:,} basis"
+
+
+def basis_count(label: str) -> int:
+    """The basis count a peg method's name (:func:`basis_label`) gives."""
+    return int(label.split()[0].replace(",", ""))
+
+
+def cells(settings: Settings, methods: list[tuple[str, str, Any, Any]]) -> list[tuple]:
+    """The sweep's cells, ``(knob, value, task, method, dmp_id, K)`` for each swept knob of
+    ``settings`` at each of its values and each of ``methods`` (``(task, name, dmp_id, K)``,
+    those of ``sensitivity_methods`` if given) whose task the knob applies to."""
+    if settings.sensitivity_methods is not None:
+        methods = [m for m in methods if m[1] in settings.sensitivity_methods]
+    swept = [k for k in KNOBS if settings.sensitivity_knobs is None
+             or k.key in settings.sensitivity_knobs]
+    return [(which, value, task, method, dmp_id, K) for which in swept for value in which.values
+            for task, method, dmp_id, K in methods if task in which.tasks]
 
 
 def stage_sensitivity(store: Store, dmps: dict[str, Any], settings: Settings, *,
@@ -30,31 +52,25 @@ def stage_sensitivity(store: Store, dmps: dict[str, Any], settings: Settings, *,
         return []
     cell = replace(settings, trials=settings.sensitivity_trials)
     K_peg = tuple(peg_in_hole.STIFFNESS)
-    methods = ([(PEG, f"{n:,} basis", dmps[PEG]["dmps"][str(n)]["dmp_id"], K_peg)
-                for n in settings.peg_basis]
-               + [(STRIP, m, sac_dmp(dmps, settings, STRIP), strip_stiffness(m))
-                  for m in STRIP_METHODS])
-    if settings.sensitivity_methods is not None:
-        methods = [m for m in methods if m[1] in settings.sensitivity_methods]
-    swept = [k for k in KNOBS if settings.sensitivity_knobs is None
-             or k.key in settings.sensitivity_knobs]
-    cells = [(which, value, task, method, dmp_id, K) for which in swept for value in which.values
-             for task, method, dmp_id, K in methods if task in which.tasks]
+    swept = cells(settings, [(PEG, basis_label(n), dmps[PEG]["dmps"][str(n)]["dmp_id"], K_peg)
+                             for n in settings.peg_basis]
+                  + [(STRIP, m, sac_dmp(dmps, settings, STRIP), strip_stiffness(m))
+                     for m in STRIP_METHODS])
     # the teacher knobs' demonstrations first, in parallel (they are most of the stage's
     # serial work); each cell's DMP is then fitted in cell order, as when run one by one
-    taught = [i for i, (which, value, *_) in enumerate(cells)
+    taught = [i for i, (which, value, *_) in enumerate(swept)
               if which.where == "teacher" and value != which.chosen]
     demo_ids = dict(zip(taught, demonstrations(
-        store, [(cells[i][2], dmps[cells[i][2]]["seed"],
-                 teacher_overrides(cells[i][2], cells[i][0], cells[i][1])) for i in taught],
+        store, [(swept[i][2], dmps[swept[i][2]]["seed"],
+                 teacher_overrides(swept[i][2], swept[i][0], swept[i][1])) for i in taught],
         workers, progress), strict=True))
     conds = []
-    for i, (which, value, task, method, dmp_id, K) in enumerate(cells):
+    for i, (which, value, task, method, dmp_id, K) in enumerate(swept):
         name = stiffness_label(K) if task == PEG else method
         if value == which.chosen:  # every knob at its chosen value: the table's own cell
             conds.append(Condition(name, task, dmp_id, K))
             continue
-        n = int(method.split()[0].replace(",", "")) if task == PEG else settings.strip_basis
+        n = basis_count(method) if task == PEG else settings.strip_basis
         if i in demo_ids:  # the first teacher seed's demonstration by the changed arm
             dmp_id = fitted_dmp(store, demo_ids[i], n, progress)[0]
         elif which.where == "fit":  # the same demonstration, fitted with the knob's phase
@@ -64,4 +80,4 @@ def stage_sensitivity(store: Store, dmps: dict[str, Any], settings: Settings, *,
     summaries = run_conditions(store, conds, cell, workers=workers, progress=progress)
     return [{**r, "knob": which.key, "value": value, "chosen": value == which.chosen,
              "label": method}
-            for (which, value, _, method, *_), r in zip(cells, summaries, strict=True)]
+            for (which, value, _, method, *_), r in zip(swept, summaries, strict=True)]

@@ -37,13 +37,13 @@ import shlex
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, replace
-from functools import partial
 from pathlib import Path
 from typing import Any
 
 from contact_skills.core.provenance import provenance
 from contact_skills.experiments.background_trainings import BackgroundTraining
 from contact_skills.experiments.baseline_stage import stage_baselines
+from contact_skills.experiments.baselines import validation_seed
 from contact_skills.experiments.dmps import stage_dmps
 from contact_skills.experiments.failure_analysis import failure_analysis
 from contact_skills.experiments.figures import peg_force_figures
@@ -58,7 +58,7 @@ from contact_skills.experiments.offset_sweep import stage_offset_sweep
 from contact_skills.experiments.reproduction import json_default
 from contact_skills.experiments.rows import demos_at, run_rows
 from contact_skills.experiments.sac import stage_sac
-from contact_skills.experiments.sensitivity import stage_sensitivity
+from contact_skills.experiments.sensitivity import basis_label, cells, stage_sensitivity
 from contact_skills.experiments.settings import (
     PAPER_SAC_VARIANT,
     PEG,
@@ -74,7 +74,7 @@ from contact_skills.runtime.engines import make_executor
 from contact_skills.runtime.executor import Executor
 from contact_skills.storage.store import Store
 
-__all__ = ["ABLATION", "FIDELITY_KNOBS", "POLICY_RATE", "SAC_STUDIES", "STUDIES", "SacStudy",
+__all__ = ["ABLATION", "FIDELITY_KNOBS", "POLICY_RATE", "SAC_STUDIES", "SacStudy",
            "sac_study", "select_variants", "sensitivity", "sensitivity_methods",
            "sensitivity_settings", "task_fidelity"]
 
@@ -260,7 +260,10 @@ def select_variants(study: SacStudy, choices: Sequence[str] | None) -> tuple[Sac
             chosen.append(names[text.lower()])
             continue
         try:
-            chosen += [candidates[int(part)] for part in text.split(",")]
+            indices = [int(part) for part in text.split(",")]
+            if any(i < 0 for i in indices):
+                raise IndexError
+            chosen += [candidates[i] for i in indices]
         except (ValueError, IndexError):
             raise ValueError(f"unknown {study.name} variant {choice!r}; give an index or the "
                              f"name of one of: {accepted}") from None
@@ -370,12 +373,12 @@ def _sac_figures(store: Store, results: dict[str, Any], out: Path) -> dict[str, 
 
 def _regenerate(command: str, options: Sequence[tuple[str, Any]]) -> str:
     """The ``Regenerate:`` line of a study's report: its command with the options it ran with,
-    in order (a value ``True``: a flag; ``False``, ``None``: left out)."""
+    in order (a value ``True``: a flag; ``False``, ``None``: left out; ``0`` is a value)."""
     parts = [f"contact-skills study {command}"]
     for option, value in options:
         if value is True:
             parts.append(option)
-        elif value not in (False, None):
+        elif value is not False and value is not None:
             parts.append(f"{option} {shlex.quote(str(value))}")
     return (f"Regenerate: `{' '.join(parts)}` (its own store, `study.db` in the output folder, "
             "unless `--db` names another).")
@@ -437,7 +440,7 @@ The paper's SAC and {len(sac["variants"])} variant(s) ({names}), each trained fo
 {s["sac_steps"]:,} environment steps on the first demonstration's strip DMP (teacher seed
 {s["demo_seeds"][0]}) once per training seed ({", ".join(map(str, s["sac_seeds"]))}); each run's
 checkpoint chosen on {s["validation_trials"]} validation trials per checkpoint (seed
-{s["seed"] + 2}), then evaluated on {s["trials"]} test trials (seed {s["seed"]}) per
+{validation_seed(s["seed"])}), then evaluated on {s["trials"]} test trials (seed {s["seed"]}) per
 demonstration at each offset: at 0 and 1 mm on every demonstration (teacher seeds
 {", ".join(map(str, s["demo_seeds"]))}), beyond them on the first {s["sweep_demos"]}.
 
@@ -481,15 +484,10 @@ demonstration at each offset: at 0 and 1 mm on every demonstration (teacher seed
 # --- the sensitivity sweep --------------------------------------------------------------------
 
 
-def _basis_label(n_basis: int) -> str:
-    """A peg method's name in the sensitivity sweep: its basis count."""
-    return f"{n_basis:,} basis"
-
-
 def sensitivity_methods(settings: Settings) -> list[str]:
     """The methods the sensitivity sweep can run under ``settings`` (``sensitivity_methods``'
     names): the peg's basis counts at the paper's stiffness, the strip's three stiffnesses."""
-    return [_basis_label(n) for n in settings.peg_basis] + list(STRIP_METHODS)
+    return [basis_label(n) for n in settings.peg_basis] + list(STRIP_METHODS)
 
 
 def sensitivity_settings(trials: int, demo_seed: int, knobs: Sequence[str] | None,
@@ -509,11 +507,18 @@ def sensitivity_settings(trials: int, demo_seed: int, knobs: Sequence[str] | Non
     if methods is not None and (not methods or set(methods) - set(known)):
         raise ValueError(f"unknown sensitivity methods {sorted(set(methods) - set(known))}; "
                          f"the methods are: {', '.join(map(repr, known))}")
-    if methods is None:
-        return settings
-    needed = tuple(n for n in settings.peg_basis if _basis_label(n) in methods)
-    return replace(settings, sensitivity_methods=tuple(methods),
-                   peg_basis=needed or settings.peg_basis[:1])
+    if methods is not None:
+        needed = tuple(n for n in settings.peg_basis if basis_label(n) in methods)
+        settings = replace(settings, sensitivity_methods=tuple(methods),
+                           peg_basis=needed or settings.peg_basis[:1])
+    peg = {basis_label(n) for n in settings.peg_basis}
+    if not cells(settings, [(PEG if m in peg else STRIP, m, None, None)
+                            for m in sensitivity_methods(settings)]):
+        applies = "; ".join(f"{k.key} to {' and '.join(k.tasks)}" for k in KNOBS
+                            if knobs is None or k.key in knobs)
+        raise ValueError(f"no chosen knob applies to the methods {', '.join(methods or ())} "
+                         f"(the knobs apply: {applies})")
+    return settings
 
 
 def sensitivity(db: str | Path, out_dir: str | Path, *,
@@ -527,9 +532,10 @@ def sensitivity(db: str | Path, out_dir: str | Path, *,
     failure) with ``results.json``: each knob of ``knobs`` (default every one of
     :data:`~contact_skills.experiments.knobs.KNOBS`) at each of its values, the others at their
     chosen values, ``trials`` trials a cell, for each method of ``methods`` (default all of
-    :func:`sensitivity_methods`). At the defaults 201 cells x 20 trials: 1,620 peg trials and
-    2,400 strip trials, about 2.1 CPU-hours (a cell at every chosen value is one condition, run
-    once), plus the teacher knobs' new demonstrations and fits. Reuses whatever the store holds
+    :func:`sensitivity_methods`). At the defaults 207 distinct conditions x 20 trials on a store of
+    its own (a cell with every knob at its chosen value is one condition per method, run once):
+    1,680 peg trials and 2,460 strip trials, about 2.2 CPU-hours, plus the teacher knobs' new
+    demonstrations and fits. Reuses whatever the store holds
     (an interrupted run resumes)."""
     from contact_skills.experiments import plots
 
@@ -587,9 +593,3 @@ Every cell that lost a trial, and its robot errors before and after the task was
     path = out / "report.md"
     path.write_text(text)
     return path
-
-
-STUDIES: dict[str, Callable[..., Path]] = {
-    "task-fidelity": task_fidelity, "sensitivity": sensitivity,
-    **{name: partial(sac_study, study) for name, study in SAC_STUDIES.items()}}
-"""Study name -> the function that runs it (``contact-skills study NAME``)."""
