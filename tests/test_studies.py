@@ -69,6 +69,12 @@ def test_a_tiny_study_writes_its_report_and_resumes(tmp_path):
         assert cells[(n, False)]["successes"] >= cells[(n, True)]["successes"]
     for name in ("peg_forces", "peg_force_spectra", "sensitivity"):
         assert (out / results["figures"][name]).stat().st_size > 10_000
+    # each stage's CPU-seconds, here and in the workers, are kept and printed beside its wall
+    # time; the trials ran in the workers, so the trial stages' job seconds are theirs
+    cpu = results["cpu"]
+    assert cpu["peg basis sweep"]["job_seconds"] > 0 and cpu["peg basis sweep"]["jobs"] == 3
+    assert cpu["total"]["cpu_seconds"] >= cpu["peg basis sweep"]["cpu_seconds"]
+    assert "CPU-min" in text.split("## Time per stage", 1)[1]
     again = task_fidelity(db, out, trials=1, demo_seeds=(0,), knobs=("error_is_failure",))
     assert again == report
     rerun = json.loads((out / "results.json").read_text())

@@ -4,12 +4,15 @@ them, with the stage's wall time predicted on :data:`PREDICT_CORES` cores."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 from dataclasses import replace
+from typing import Any
 
-from contact_skills.runtime.executor import CpuUse
+from contact_skills.runtime.background import Progress
+from contact_skills.runtime.executor import CpuUse, MeteredExecutor
 
-__all__ = ["PREDICT_CORES", "background_cpu", "cpu_summary"]
+__all__ = ["PREDICT_CORES", "Timed", "background_cpu", "cpu_summary", "stage_timer"]
 
 PREDICT_CORES = (1, 2, 8, 32)
 """Core counts the report predicts each stage's wall time for (:meth:`CpuUse.predict`)."""
@@ -54,3 +57,26 @@ def background_cpu(seconds: float, reused: Sequence[float | None] = (),
             "longest_job": whole / chains, "jobs": 0, "reused_seconds": sum(known),
             "reused_jobs": len(reused), "unknown_jobs": len(reused) - len(known),
             "predicted": {str(n): whole / min(chains, n) for n in PREDICT_CORES}}
+
+
+Timed = Callable[[str, Callable[[], Any]], Any]
+"""``timed(name, fn)``: ``fn()`` run as the stage ``name`` (:func:`stage_timer`)."""
+
+
+def stage_timer(progress: Progress, engine: MeteredExecutor, timings: dict[str, float],
+                cpu: dict[str, dict[str, float]]) -> Timed:
+    """The stage runner of ``reproduce`` and of the studies: it announces each stage to
+    ``progress`` (the ``"stage: "`` events the stage bars group by), keeps its wall seconds in
+    ``timings`` and its CPU-seconds, here and in ``engine``'s workers, in ``cpu``
+    (:func:`cpu_summary`)."""
+    def timed(name: str, fn: Callable[[], Any]) -> Any:
+        t0 = time.perf_counter()
+        progress(f"stage: {name}", 0, 1)
+        with engine.measure() as use:
+            value = fn()
+        timings[name] = time.perf_counter() - t0
+        cpu[name] = cpu_summary(use)
+        progress(f"stage: {name}", 1, 1)
+        return value
+
+    return timed

@@ -34,8 +34,9 @@ from contact_skills.experiments.settings import reproduce_command
 from contact_skills.experiments.statistics import ALPHA, Paired, verdict
 
 __all__ = ["PAPER_PEG", "PAPER_STRIP", "baselines_section", "cell_failures", "errors_split",
-           "figure", "knob_value", "sensitivity_section", "summary_paragraph", "sweep_section",
-           "table_rows", "videos_section", "write_fidelity_report", "write_report"]
+           "figure", "knob_value", "sensitivity_section", "stage_times", "summary_paragraph",
+           "sweep_section", "table_rows", "videos_section", "write_fidelity_report",
+           "write_report"]
 
 PAPER_PEG = {100: 0.92, 1_000: 0.79, 10_000: 0.50}
 """Table I, peg-in-hole: success by basis count (100 trials each)."""
@@ -554,6 +555,19 @@ def _fidelity_claims(results: Mapping[str, Any]) -> str:
     return "\n".join([*lines, "", note])
 
 
+def stage_times(results: Mapping[str, Any]) -> str:
+    """A study's stages, one line each: wall minutes and, where the results carry them
+    (:func:`~.accounting.stage_timer`), CPU-minutes here and in the workers."""
+    cpu = results.get("cpu") or {}
+
+    def line(name: str, seconds: float) -> str:
+        spent = cpu.get(name, {}).get("cpu_seconds")
+        return (f"- {name}: {seconds / 60:.1f} min"
+                + ("" if spent is None else f", {spent / 60:.1f} CPU-min"))
+
+    return "\n".join(line(k, v) for k, v in results["timings"].items())
+
+
 def write_fidelity_report(results: Mapping[str, Any], out_dir: str | Path) -> Path:
     """Write ``out_dir/report.md`` from a :func:`contact_skills.experiments.studies.task_fidelity`
     results dictionary: Table I's fixed-stiffness rows against the paper's, each row's failures and
@@ -602,9 +616,9 @@ Every cell with a failure, and its robot errors before and after the task was do
 
 {figure(results, "peg_force_spectra", SPECTRA_CAPTION)}
 
-## Wall time per stage
+## Time per stage
 
-{chr(10).join(f"- {k}: {v / 60:.1f} min" for k, v in results["timings"].items())}
+{stage_times(results)}
 """
     path = out / "report.md"
     path.write_text(text)

@@ -42,7 +42,6 @@ from __future__ import annotations
 import contextlib
 import json
 import time
-from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -50,7 +49,7 @@ from typing import Any
 import numpy as np
 
 from contact_skills.core.provenance import provenance
-from contact_skills.experiments.accounting import background_cpu, cpu_summary
+from contact_skills.experiments.accounting import background_cpu, cpu_summary, stage_timer
 from contact_skills.experiments.apparent_mass import apparent_masses
 from contact_skills.experiments.auto_basis import stage_auto_basis
 from contact_skills.experiments.background_trainings import BackgroundTraining
@@ -129,16 +128,7 @@ def reproduce(db: str | Path, out_dir: str | Path, quick: bool = False, workers:
     # so that each stage's CPU-seconds (here and in the workers) predict its time on N cores
     engine = MeteredExecutor(executor or make_executor(workers))
 
-    def timed(name: str, fn: Callable[[], Any]) -> Any:
-        t0 = time.perf_counter()
-        progress(f"stage: {name}", 0, 1)
-        with engine.measure() as use:
-            value = fn()
-        timings[name] = time.perf_counter() - t0
-        cpu[name] = cpu_summary(use)
-        progress(f"stage: {name}", 1, 1)
-        return value
-
+    timed = stage_timer(progress, engine, timings, cpu)
     with (Store(db) as store, engine.measure() as whole,
           engine if executor is None else contextlib.nullcontext()):
         kw = {"workers": engine, "progress": progress}

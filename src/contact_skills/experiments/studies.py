@@ -35,12 +35,13 @@ import contextlib
 import json
 import shlex
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
 from contact_skills.core.provenance import provenance
+from contact_skills.experiments.accounting import Timed, cpu_summary, stage_timer
 from contact_skills.experiments.background_trainings import BackgroundTraining
 from contact_skills.experiments.baseline_stage import stage_baselines
 from contact_skills.experiments.baselines import validation_seed
@@ -71,7 +72,7 @@ from contact_skills.experiments.settings import (
     quiet,
 )
 from contact_skills.runtime.engines import make_executor
-from contact_skills.runtime.executor import Executor
+from contact_skills.runtime.executor import Executor, MeteredExecutor
 from contact_skills.storage.store import Store
 
 __all__ = ["ABLATION", "FIDELITY_KNOBS", "POLICY_RATE", "SAC_STUDIES", "SacStudy",
@@ -87,35 +88,18 @@ demonstration's force content and the DMP's phase end."""
 # --- what every study shares ----------------------------------------------------------------
 
 
-Timed = Callable[[str, Callable[[], Any]], Any]
-"""``timed(name, fn)``: ``fn()`` run as the stage ``name`` (:func:`_timer`)."""
-
-
-def _timer(progress: Progress, timings: dict[str, float]) -> Timed:
-    """A study's stage runner: it announces each stage to ``progress`` (the ``"stage: "`` events
-    the stage bars group by) and keeps its wall seconds in ``timings``."""
-    def timed(name: str, fn: Callable[[], Any]) -> Any:
-        t0 = time.perf_counter()
-        progress(f"stage: {name}", 0, 1)
-        value = fn()
-        timings[name] = time.perf_counter() - t0
-        progress(f"stage: {name}", 1, 1)
-        return value
-
-    return timed
-
-
 @dataclass
 class _Session:
     """A study's run (:func:`_session`): its output folder, store, the keyword arguments every
-    stage takes (``workers``: the executor, ``progress``), its stage runner and their
-    timings."""
+    stage takes (``workers``: the executor, metered, and ``progress``), its stage runner and
+    the stages' wall seconds and CPU-seconds (:func:`~.accounting.stage_timer`)."""
 
     out: Path
     store: Store
     kw: dict[str, Any]
     timed: Timed
     timings: dict[str, float]
+    cpu: dict[str, dict[str, float]]
 
 
 @contextlib.contextmanager
@@ -133,13 +117,17 @@ def _session(db: str | Path, out_dir: str | Path, workers: int, executor: Execut
     out.mkdir(parents=True, exist_ok=True)
     progress = progress or quiet
     timings: dict[str, float] = {}
-    timed = _timer(progress, timings)
+    cpu: dict[str, dict[str, float]] = {}
     t_all = time.perf_counter()
-    engine = executor or make_executor(workers)
-    with Store(db) as store, engine if executor is None else contextlib.nullcontext():
+    engine = MeteredExecutor(executor or make_executor(workers))
+    timed = stage_timer(progress, engine, timings, cpu)
+    with (Store(db) as store, engine.measure() as whole,
+          engine if executor is None else contextlib.nullcontext()):
         timed("compiling the kernels", lambda: compile_kernels([get_task(PEG), get_task(STRIP)]))
-        yield _Session(out, store, {"workers": engine, "progress": progress}, timed, timings)
+        yield _Session(out, store, {"workers": engine, "progress": progress}, timed, timings,
+                       cpu)
     timings["total"] = time.perf_counter() - t_all
+    cpu["total"] = cpu_summary(whole)
 
 
 def _write_results(out: Path, results: dict[str, Any]) -> None:
@@ -175,7 +163,7 @@ def task_fidelity(db: str | Path, out_dir: str | Path, *, trials: int = 20,
                    "settings": asdict(settings), "workers": workers,
                    "dmps": dmps, "peg": peg, "strip": strip, "sensitivity": sensitivity,
                    "knobs": [asdict(k) for k in KNOBS if k.key in knobs],
-                   "timings": run.timings}
+                   "timings": run.timings, "cpu": run.cpu}
         results["figures"] = timed("figures", lambda: _fidelity_figures(store, results, out))
     _write_results(out, results)
     return report.write_fidelity_report(results, out)
@@ -340,7 +328,8 @@ def _run_sac_stages(db: str | Path, out: Path, settings: Settings, workers: int,
         sweep = timed("offset sweep",
                       lambda: stage_offset_sweep(store, dmps, sac, settings, **kw))
         results = {"provenance": provenance(), "settings": asdict(settings), "dmps": dmps,
-                   "sac": sac, "offset_sweep": sweep, "baselines": base, "timings": timings}
+                   "sac": sac, "offset_sweep": sweep, "baselines": base, "timings": timings,
+                   "cpu": run.cpu}
         results["failure_analysis"] = timed("failure analysis",
                                             lambda: failure_analysis(store, results))
         results["figures"] = timed("figures", lambda: _sac_figures(store, results, out))
@@ -413,6 +402,7 @@ def _write_sac_report(study: SacStudy, results: dict[str, Any], out: Path) -> Pa
     from contact_skills.experiments.report import (  # its own sections
         baselines_section,
         figure,
+        stage_times,
         sweep_section,
     )
 
@@ -472,9 +462,9 @@ demonstration at each offset: at 0 and 1 mm on every demonstration (teacher seed
 
 {curves}
 
-## Wall time per stage
+## Time per stage
 
-{chr(10).join(f"- {k}: {v / 60:.1f} min" for k, v in results["timings"].items())}
+{stage_times(results)}
 """
     path = out / "report.md"
     path.write_text(text)
@@ -549,7 +539,7 @@ def sensitivity(db: str | Path, out_dir: str | Path, *,
     swept = [asdict(k) for k in KNOBS if knobs is None or k.key in knobs]
     results = {"study": "sensitivity", "provenance": provenance(), "settings": asdict(settings),
                "workers": workers, "dmps": dmps, "sensitivity": rows, "knobs": swept,
-               "timings": run.timings,
+               "timings": run.timings, "cpu": run.cpu,
                "figures": {"sensitivity": str(fig_path.relative_to(out))}}
     _write_results(out, results)
     return _write_sensitivity_report(results, out)
@@ -559,7 +549,12 @@ def _write_sensitivity_report(results: dict[str, Any], out: Path) -> Path:
     """``out/report.md`` of the sensitivity study: the report's sensitivity section and figure,
     and every cell with a failure."""
     from contact_skills.core.provenance import provenance_line
-    from contact_skills.experiments.report import cell_failures, figure, sensitivity_section
+    from contact_skills.experiments.report import (
+        cell_failures,
+        figure,
+        sensitivity_section,
+        stage_times,
+    )
 
     s = results["settings"]
     regenerate = _regenerate("sensitivity", [
@@ -586,9 +581,9 @@ Every cell that lost a trial, and its robot errors before and after the task was
 
 {cell_failures(results["sensitivity"])}
 
-## Wall time per stage
+## Time per stage
 
-{chr(10).join(f"- {k}: {v / 60:.1f} min" for k, v in results["timings"].items())}
+{stage_times(results)}
 """
     path = out / "report.md"
     path.write_text(text)
