@@ -39,17 +39,11 @@ baselines, 6, 7) beside them, and the SAC stage and the offset sweep last.
 
 from __future__ import annotations
 
-import contextlib
-import json
-import time
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
-
-import numpy as np
 
 from contact_skills.core.provenance import provenance
-from contact_skills.experiments.accounting import background_cpu, cpu_summary, stage_timer
+from contact_skills.experiments.accounting import background_cpu
 from contact_skills.experiments.apparent_mass import apparent_masses
 from contact_skills.experiments.auto_basis import stage_auto_basis
 from contact_skills.experiments.background_trainings import BackgroundTraining
@@ -67,13 +61,12 @@ from contact_skills.experiments.knobs import KNOBS
 from contact_skills.experiments.offset_sweep import stage_offset_sweep
 from contact_skills.experiments.sac import stage_sac
 from contact_skills.experiments.sensitivity import stage_sensitivity
-from contact_skills.experiments.settings import PEG, STRIP, Progress, Settings, quiet
+from contact_skills.experiments.session import session, write_results
+from contact_skills.experiments.settings import Progress, Settings
 from contact_skills.experiments.trial_videos import render_trial_videos
-from contact_skills.runtime.engines import make_executor
-from contact_skills.runtime.executor import Executor, MeteredExecutor
-from contact_skills.storage.store import Store
+from contact_skills.runtime.executor import Executor
 
-__all__ = ["json_default", "reproduce"]
+__all__ = ["reproduce"]
 
 
 def reproduce(db: str | Path, out_dir: str | Path, quick: bool = False, workers: int = 1,
@@ -113,28 +106,13 @@ def reproduce(db: str | Path, out_dir: str | Path, quick: bool = False, workers:
         ``out_dir / "report.md"``.
     """
     from contact_skills.experiments import report
-    from contact_skills.runtime import get_task
-    from contact_skills.runtime.trials import compile_kernels
 
     settings = settings or Settings.of_mode(quick, paper)
     settings.check_sac_seeds()  # before hours of work, not when the SAC stage starts
-    progress = progress or quiet
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    timings: dict[str, float] = {}
-    cpu: dict[str, dict[str, float]] = {}
-    t_all = time.perf_counter()
-    # one executor for the whole run: its worker processes start once, not per condition; metered,
-    # so that each stage's CPU-seconds (here and in the workers) predict its time on N cores
-    engine = MeteredExecutor(executor or make_executor(workers))
-
-    timed = stage_timer(progress, engine, timings, cpu)
-    with (Store(db) as store, engine.measure() as whole,
-          engine if executor is None else contextlib.nullcontext()):
-        kw = {"workers": engine, "progress": progress}
-        timed("compiling the kernels", lambda: compile_kernels([get_task(PEG), get_task(STRIP)]))
+    with session(db, out_dir, workers, executor, progress) as run:
+        store, kw, timed, out = run.store, run.kw, run.timed, run.out
         dmps = timed("demonstrations and DMPs", lambda: stage_dmps(store, settings, **kw))
-        with BackgroundTraining(db, dmps, settings, out / "runs", progress,
+        with BackgroundTraining(db, dmps, settings, out / "runs", kw["progress"],
                                 executor=executor) as training:
             peg = timed("peg basis sweep", lambda: stage_peg_sweep(store, dmps, settings, **kw))
             strip = timed("strip fixed stiffness",
@@ -149,9 +127,11 @@ def reproduce(db: str | Path, out_dir: str | Path, quick: bool = False, workers:
                                 lambda: stage_sensitivity(store, dmps, settings, **kw))
             timed("waiting for the SAC training", training.wait)
         background = "SAC training (in the background from the DMPs on)"
-        timings[background] = training.wall_seconds
-        cpu[background] = background_cpu(training.cpu_seconds, training.reused,
-                                         training.chains)
+        run.timings[background] = training.wall_seconds
+        run.cpu[background] = background_cpu(training.cpu_seconds, training.reused,
+                                             training.chains)
+        run.beside = {"beside": training.cpu_seconds, "beside_reused": training.reused,
+                      "chains": training.chains}
         sac = timed("SAC", lambda: stage_sac(store, dmps, settings, out / "runs", **kw))
         sweep = timed("offset sweep",
                       lambda: stage_offset_sweep(store, dmps, sac, settings, **kw))
@@ -162,26 +142,16 @@ def reproduce(db: str | Path, out_dir: str | Path, quick: bool = False, workers:
                    "strip": strip, "sac": sac, "offset_sweep": sweep, "baselines": base,
                    "auto_basis": auto,
                    "strip_checks": checks, "sensitivity": sensitivity,
-                   "knobs": [asdict(k) for k in KNOBS], "timings": timings, "cpu": cpu}
+                   "knobs": [asdict(k) for k in KNOBS], "timings": run.timings, "cpu": run.cpu}
         # from the stored episodes of the rows above alone: a resumed run makes it again
         results["failure_analysis"] = timed("failure analysis",
                                             lambda: failure_analysis(store, results))
         figures = timed("figures", lambda: write_figures(store, results, settings, out))
         # once Table I's rows exist: a success and a failure of each cell, never fatal
         results["videos"] = timed("videos of Table I's trials", lambda: render_trial_videos(
-            store, results, out, progress=progress))
-    timings["total"] = time.perf_counter() - t_all
-    cpu["total"] = cpu_summary(whole, training.cpu_seconds, training.reused, training.chains)
+            store, results, out, progress=kw["progress"]))
     results["figures"] = figures
-    (out / "results.json").write_text(json.dumps(results, indent=1, default=json_default))
+    write_results(out, results)
     report_md = report.write_report(results, out)
     write_html(out)  # report.html beside it: the same report, its videos and episodes' commands
     return report_md
-
-
-def json_default(o: Any) -> Any:
-    if isinstance(o, (np.integer, np.floating, np.bool_)):
-        return o.item()
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(f"{type(o).__name__} is not JSON-serialisable")

@@ -31,17 +31,13 @@ measured for the study itself.
 
 from __future__ import annotations
 
-import contextlib
-import json
 import shlex
-import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
 from contact_skills.core.provenance import provenance
-from contact_skills.experiments.accounting import Timed, cpu_summary, stage_timer
 from contact_skills.experiments.background_trainings import BackgroundTraining
 from contact_skills.experiments.baseline_stage import stage_baselines
 from contact_skills.experiments.baselines import validation_seed
@@ -56,10 +52,10 @@ from contact_skills.experiments.fixed_stiffness import (
 )
 from contact_skills.experiments.knobs import KNOBS
 from contact_skills.experiments.offset_sweep import stage_offset_sweep
-from contact_skills.experiments.reproduction import json_default
 from contact_skills.experiments.rows import demos_at, run_rows
 from contact_skills.experiments.sac import stage_sac
 from contact_skills.experiments.sensitivity import basis_label, cells, stage_sensitivity
+from contact_skills.experiments.session import session, write_results
 from contact_skills.experiments.settings import (
     PAPER_SAC_VARIANT,
     PEG,
@@ -69,10 +65,8 @@ from contact_skills.experiments.settings import (
     Progress,
     SacVariant,
     Settings,
-    quiet,
 )
-from contact_skills.runtime.engines import make_executor
-from contact_skills.runtime.executor import Executor, MeteredExecutor
+from contact_skills.runtime.executor import Executor
 from contact_skills.storage.store import Store
 
 __all__ = ["ABLATION", "FIDELITY_KNOBS", "POLICY_RATE", "SAC_STUDIES", "SacStudy",
@@ -83,55 +77,6 @@ FIDELITY_KNOBS = ("strip_profile", "channel_recess", "press_fit_stages", "press_
                   "error_is_failure", "tremor", "vibration", "phase_end")
 """The knobs issue 25 declared: the strip's profile and press fit, the error rule, the
 demonstration's force content and the DMP's phase end."""
-
-
-# --- what every study shares ----------------------------------------------------------------
-
-
-@dataclass
-class _Session:
-    """A study's run (:func:`_session`): its output folder, store, the keyword arguments every
-    stage takes (``workers``: the executor, metered, and ``progress``), its stage runner and
-    the stages' wall seconds and CPU-seconds (:func:`~.accounting.stage_timer`)."""
-
-    out: Path
-    store: Store
-    kw: dict[str, Any]
-    timed: Timed
-    timings: dict[str, float]
-    cpu: dict[str, dict[str, float]]
-
-
-@contextlib.contextmanager
-def _session(db: str | Path, out_dir: str | Path, workers: int, executor: Executor | None,
-             progress: Progress | None) -> Iterator[_Session]:
-    """Open a study's run: ``out_dir`` made, the store opened, the executor its trials run on
-    (``executor``, the caller's, who closes it; else ``workers`` processes opened and closed
-    here, once for the whole study, so its workers start once, not per condition), and numba's
-    kernels compiled in this process before any worker forks (they inherit them). The timings
-    get the study's ``total`` on leaving."""
-    from contact_skills.runtime import get_task
-    from contact_skills.runtime.trials import compile_kernels
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    progress = progress or quiet
-    timings: dict[str, float] = {}
-    cpu: dict[str, dict[str, float]] = {}
-    t_all = time.perf_counter()
-    engine = MeteredExecutor(executor or make_executor(workers))
-    timed = stage_timer(progress, engine, timings, cpu)
-    with (Store(db) as store, engine.measure() as whole,
-          engine if executor is None else contextlib.nullcontext()):
-        timed("compiling the kernels", lambda: compile_kernels([get_task(PEG), get_task(STRIP)]))
-        yield _Session(out, store, {"workers": engine, "progress": progress}, timed, timings,
-                       cpu)
-    timings["total"] = time.perf_counter() - t_all
-    cpu["total"] = cpu_summary(whole)
-
-
-def _write_results(out: Path, results: dict[str, Any]) -> None:
-    (out / "results.json").write_text(json.dumps(results, indent=1, default=json_default))
 
 
 # --- task fidelity ----------------------------------------------------------------------------
@@ -152,7 +97,7 @@ def task_fidelity(db: str | Path, out_dir: str | Path, *, trials: int = 20,
     settings = Settings(trials=trials, demo_seeds=tuple(demo_seeds), sac_variants=(),
                         sac_peg=False, sensitivity_trials=trials,
                         sensitivity_knobs=tuple(knobs))
-    with _session(db, out_dir, workers, executor, progress) as run:
+    with session(db, out_dir, workers, executor, progress) as run:
         store, kw, timed, out = run.store, run.kw, run.timed, run.out
         dmps = timed("demonstrations and DMPs", lambda: stage_dmps(store, settings, **kw))
         peg = timed("peg basis sweep", lambda: stage_peg_sweep(store, dmps, settings, **kw))
@@ -165,7 +110,7 @@ def task_fidelity(db: str | Path, out_dir: str | Path, *, trials: int = 20,
                    "knobs": [asdict(k) for k in KNOBS if k.key in knobs],
                    "timings": run.timings, "cpu": run.cpu}
         results["figures"] = timed("figures", lambda: _fidelity_figures(store, results, out))
-    _write_results(out, results)
+    write_results(out, results)
     return report.write_fidelity_report(results, out)
 
 
@@ -301,7 +246,7 @@ def sac_study(study: SacStudy, db: str | Path, out_dir: str | Path, *,
     results = _run_sac_stages(db, out, settings, workers, executor, progress)
     results.update(study=study.name, workers=workers,
                    variant_indices=[study.candidates.index(v) for v in chosen])
-    _write_results(out, results)
+    write_results(out, results)
     return _write_sac_report(study, results, out)
 
 
@@ -310,7 +255,7 @@ def _run_sac_stages(db: str | Path, out: Path, settings: Settings, workers: int,
     """The stages of :func:`sac_study`, in ``reproduce``'s order (the trainings in the
     background from the DMPs on, beside the stages that need no policy), and their results (with
     the figures, the provenance and the timings)."""
-    with _session(db, out, workers, executor, progress) as run:
+    with session(db, out, workers, executor, progress) as run:
         store, kw, timed, timings = run.store, run.kw, run.timed, run.timings
         dmps = timed("demonstrations and DMPs", lambda: stage_dmps(store, settings, **kw))
         with BackgroundTraining(db, dmps, settings, out / "runs", kw["progress"],
@@ -530,7 +475,7 @@ def sensitivity(db: str | Path, out_dir: str | Path, *,
     from contact_skills.experiments import plots
 
     settings = sensitivity_settings(trials, demo_seed, knobs, methods)
-    with _session(db, out_dir, workers, executor, progress) as run:
+    with session(db, out_dir, workers, executor, progress) as run:
         store, kw, timed, out = run.store, run.kw, run.timed, run.out
         dmps = timed("demonstrations and DMPs", lambda: stage_dmps(store, settings, **kw))
         rows = timed("sensitivity", lambda: stage_sensitivity(store, dmps, settings, **kw))
@@ -541,7 +486,7 @@ def sensitivity(db: str | Path, out_dir: str | Path, *,
                "workers": workers, "dmps": dmps, "sensitivity": rows, "knobs": swept,
                "timings": run.timings, "cpu": run.cpu,
                "figures": {"sensitivity": str(fig_path.relative_to(out))}}
-    _write_results(out, results)
+    write_results(out, results)
     return _write_sensitivity_report(results, out)
 
 
