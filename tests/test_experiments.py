@@ -237,8 +237,8 @@ def test_the_comparison_counts_each_baseline_trial_once_and_the_seed_as_the_unit
     assert ("- 1 mm, SAC minus best constant K1200,25: +17 pts (+7 to +25); SAC ahead on 12 "
             "trials, the baseline on 2, of 20: sign test p = 0.013, Holm 0.026: **ahead**; per "
             "seed 50 %, 60 %, 60 % vs 40 %, P(improvement) 1.00 (1.00-1.00)") in text
-    assert ("**adhesive-strip: learned adaptation against the best baseline, of 2 offsets: "
-            "ahead at 1, behind at 0, level at 1**") in text
+    assert ("**adhesive-strip: learned adaptation against the best baseline, at 2 offsets: "
+            "ahead at 1 mm; behind at none; level at 0 mm**") in text
     # seeds 50, 60, 60 %: a resample's mean is 50 % with chance 1/27 > 2.5 %, 60 % with 8/27
     assert ("**57 %** (34/60; training seeds 50 %, 60 %, 60 %: mean 57 %, IQM 57 % (95 % "
             "bootstrap over seeds 50 %-60 %))") in text
@@ -292,7 +292,8 @@ def test_report_judges_sac_against_the_searched_baselines(tmp_path):
     # SAC 10/10 against the schedule's 9/10 at 0 mm, 9/10 against the constant's 9/10 at 1 mm
     assert f"- 0 mm, SAC minus {sched}: 100 % vs 90 %; {NOT_JUDGED}" in text
     assert f"- 1 mm, SAC minus {const}: 90 % vs 90 %; not judged" in text
-    assert ("of 2 offsets: ahead at 0, behind at 0, level at 0, not judged at 2**") in text
+    assert ("at 2 offsets: ahead at none; behind at none; level at none; "
+            "not judged at 0, 1 mm**") in text
     assert "**peg-in-hole: no learned adaptation was run on this task**" in text
 
 

@@ -180,6 +180,11 @@ def _pair_text(c: tuple[Paired, np.ndarray, np.ndarray], p_adj: float, mine: str
             f"{pct(float(y.mean()))}, {_improvement(x, y)}")
 
 
+def _offsets(offsets: Sequence[float]) -> str:
+    """``"0.5, 1 mm"``, or ``"none"``."""
+    return ", ".join(f"{1e3 * o:g}" for o in offsets) + " mm" if offsets else "none"
+
+
 def baseline_verdict(task: str, cell: Mapping[tuple[str, float], Mapping[str, Any]],
                      baselines: Sequence[str], offsets: Sequence[float]) -> str:
     """Per offset, SAC against the best of ``baselines`` there (the higher test rate, the first
@@ -195,7 +200,8 @@ def baseline_verdict(task: str, cell: Mapping[tuple[str, float], Mapping[str, An
         if ("SAC", o) in cell and best is not None:
             gaps.append((o, best, compare(cell[("SAC", o)], best)))
     adjusted = family([c for *_, c in gaps])
-    words, lines = [], []
+    words: list[tuple[str, float]] = []  # (verdict, offset)
+    lines = []
     for (o, best, c), p_adj in zip(gaps, adjusted, strict=True):
         head = f"- {1e3 * o:g} mm, SAC minus {best['method']}: "
         if c is None or p_adj is None:
@@ -203,12 +209,15 @@ def baseline_verdict(task: str, cell: Mapping[tuple[str, float], Mapping[str, An
             lines.append(head + f"{pct(sac['success_rate'])} vs {pct(best['success_rate'])}; "
                          + NOT_JUDGED)
             continue
-        words.append(verdict(c[0].low, c[0].high, p_adj))
+        words.append((verdict(c[0].low, c[0].high, p_adj), o))
         lines.append(head + _pair_text(c, p_adj, "SAC", "the baseline"))
-    counts = ", ".join(f"{w} at {words.count(w)}" for w in ("ahead", "behind", "level"))
-    unjudged = len(gaps) - len(words)
-    summary = (f"**{task}: learned adaptation against the best baseline, of {len(gaps)} "
-               f"offsets: {counts}" + (f", not judged at {unjudged}" if unjudged else "") + "**")
+    judged = {o for _, o in words}
+    verdicts = [(w, [o for v, o in words if v == w]) for w in ("ahead", "behind", "level")]
+    verdicts.append(("not judged", [o for o, *_ in gaps if o not in judged]))
+    counts = "; ".join(f"{w} at {_offsets(at)}" for w, at in verdicts
+                       if at or w != "not judged")
+    summary = (f"**{task}: learned adaptation against the best baseline, at {len(gaps)} "
+               f"offsets: {counts}**")
     return summary + "\n\n" + "\n".join(lines)
 
 
