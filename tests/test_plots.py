@@ -93,3 +93,20 @@ def test_sweep_and_basis_figures(tmp_path):
     _ok(plots.plot_offset_sweep(results, tmp_path / "sweep.png"))
     grid = [{"n_basis": n, "score": 1.0 / n, "ok": n < 5000} for n in (50, 500, 5000)]
     _ok(plots.plot_basis_choice(grid, 500, tmp_path / "basis.png"))
+
+
+def test_a_learned_row_s_error_bar_is_its_interval_across_training_seeds(tmp_path, monkeypatch):
+    """SAC of three seeds at 58, 67 and 74 % (300 trials): the bar spans the seeds' bootstrap
+    interval, 58-74 % (the table's), not Wilson's over 300 trials as if one policy (61-71 %);
+    a single policy keeps Wilson's."""
+    bars = []
+    monkeypatch.setattr(plots.plt.Axes, "errorbar",
+                        lambda self, x, y, yerr, **kw: bars.append((y, yerr)))
+    sac = {"method": "SAC", "offset_y": 0.001, "successes": 199, "n": 300,
+           "per_train_seed": [{"success_rate": r} for r in (0.58, 0.67, 0.74)]}
+    high = {"method": "high", "offset_y": 0.001, "successes": 80, "n": 100}
+    plots.plot_offset_sweep([sac, high], tmp_path / "sweep.png")
+    (y_sac, err_sac), (y_high, err_high) = bars
+    np.testing.assert_allclose(y_sac - err_sac[0], [58.0], atol=1e-9)
+    np.testing.assert_allclose(y_sac + err_sac[1], [74.0], atol=1e-9)
+    np.testing.assert_allclose(y_high - err_high[0], [71.11708], atol=1e-4)  # Wilson, 80/100

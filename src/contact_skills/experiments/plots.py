@@ -30,8 +30,8 @@ import numpy as np
 from matplotlib.lines import Line2D
 from numpy.typing import ArrayLike
 
+from contact_skills.experiments.comparisons import row_interval
 from contact_skills.experiments.report import knob_value
-from contact_skills.experiments.statistics import wilson
 from contact_skills.storage.persistence import CONTACT_FORCE
 
 __all__ = [
@@ -383,9 +383,10 @@ more methods than colours change the marker."""
 
 
 def plot_offset_sweep(results: Sequence[Mapping[str, Any]], path: str | Path) -> Path:
-    """Success rate (%) against the base-frame offset (mm) per method, with 95 % Wilson
-    intervals; ``results`` are condition summaries (``method``, ``offset_y``, ``successes``,
-    ``n``)."""
+    """Success rate (%) against the base-frame offset (mm) per method, with the 95 % interval
+    each row's table cell shows (:func:`~.comparisons.row_interval`: across training seeds for a
+    learned row of several, Wilson's for one policy); ``results`` are condition summaries
+    (``method``, ``offset_y``, ``successes``, ``n``, and a learned row's ``per_train_seed``)."""
     fig, ax = plt.subplots(figsize=(8.0, 4.0))
     methods = list(dict.fromkeys(r["method"] for r in results))
     for j, m in enumerate(methods):
@@ -393,7 +394,7 @@ def plot_offset_sweep(results: Sequence[Mapping[str, Any]], path: str | Path) ->
         rs = sorted((r for r in results if r["method"] == m), key=lambda r: r["offset_y"])
         x = np.array([1e3 * r["offset_y"] for r in rs]) + 0.03 * (j - len(methods) / 2)
         y = np.array([100 * r["successes"] / max(r["n"], 1) for r in rs])
-        ci = np.array([wilson(r["successes"], r["n"]) for r in rs]) * 100
+        ci = np.array([row_interval(r) for r in rs]) * 100
         # the interval's ends can miss 0 or 100 % by a rounding error at k = 0 or k = n
         yerr = np.maximum(0.0, [y - ci[:, 0], ci[:, 1] - y])
         ax.errorbar(x, y, yerr=yerr, color=c, marker=marker, capsize=3, label=m)
@@ -402,7 +403,7 @@ def plot_offset_sweep(results: Sequence[Mapping[str, Any]], path: str | Path) ->
     ax.set_ylabel("success [%]")
     ax.set_ylim(-5, 105)
     ax.set_title(f"Adhesive strip: success against offset ({'/'.join(map(str, n))} trials per "
-                 "point, 95 % intervals)", fontsize=10)
+                 "point; 95 % intervals, across training seeds for SAC)", fontsize=10)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     return _save(fig, path)
