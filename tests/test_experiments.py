@@ -344,7 +344,7 @@ def test_report_puts_peg_sac_beside_its_baselines_and_tabulates_the_ablation(tmp
         "constant": _search(const, [4]), "schedule": _search(sched, [4])}}}
     text = " ".join(report.write_report(res, tmp_path).read_text().split())
     # against the better searched baseline (not the paper's K600,13): 10 vs 9, 6 vs 4 of 10
-    assert "**peg-in-hole: learned adaptation against the best baseline, of 2 offsets:" in text
+    assert "**peg-in-hole: learned adaptation against the best baseline, at 2 offsets:" in text
     assert f"- 0 mm, SAC minus {const}: 100 % vs 90 %; not judged" in text
     assert f"- 2 mm, SAC minus {const}: 60 % vs 40 %; not judged" in text
     assert "### Ablation: what each training option buys" in text
